@@ -1,0 +1,2 @@
+//! graspd: fast grasp planning for unknown objects.
+pub mod cloud;
