@@ -1,2 +1,8 @@
-//! graspd: fast grasp planning for unknown objects.
+//! graspd: fast grasp planning for unknown objects (Lei & Wisse, IROS 2014).
+//!
+//! - [`planner`]: the algorithm, pure and synchronous.
+//! - [`cloud`]: point clouds and their file formats.
+//! - [`sim`]: synthetic tabletop scenes seen by a depth camera.
 pub mod cloud;
+pub mod planner;
+pub mod sim;

@@ -1,0 +1,402 @@
+//! `PlannerConfig`: every tunable of the planner, in SI units, with
+//! `Default` as the one source of defaults and `validate` naming the key at
+//! fault. Loaded from TOML with unknown keys refused.
+
+use serde::{Deserialize, Serialize};
+
+/// All planner parameters. A robot profile may override any sub-struct.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    pub gripper: GripperConfig,
+    pub sensor: SensorConfig,
+    pub isolate: IsolateConfig,
+    pub search: SearchConfig,
+    pub collision: CollisionConfig,
+    pub next_view: NextViewConfig,
+    pub target: TargetConfig,
+}
+
+/// The two-finger gripper. Defaults: the class of gripper the paper used for
+/// bottles, cups and boxes (opens to 0.10 m, pads about 0.04 m wide).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperConfig {
+    /// Grasp range: the widest opening between the pads [m].
+    pub max_opening_m: f64,
+    /// Hand width: the pads' extent along the object's Y (principal) axis [m].
+    pub hand_width_m: f64,
+    /// Finger depth: the pads' length along the approach axis [m].
+    pub finger_depth_m: f64,
+    /// Pad thickness along the closing axis [m], for collision checks.
+    pub finger_thickness_m: f64,
+    /// Free space left on each side between an open pad and the object [m].
+    pub clearance_m: f64,
+    /// Pre-grasp stand-off along the approach axis [m].
+    pub pregrasp_distance_m: f64,
+}
+
+impl Default for GripperConfig {
+    fn default() -> Self {
+        Self {
+            max_opening_m: 0.10,
+            hand_width_m: 0.04,
+            finger_depth_m: 0.04,
+            finger_thickness_m: 0.01,
+            clearance_m: 0.005,
+            pregrasp_distance_m: 0.10,
+        }
+    }
+}
+
+/// The depth sensor's valid range (Kinect-class: 0.5–3.5 m).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Nearest valid return, distance from the sensor origin [m].
+    pub min_range_m: f64,
+    /// Farthest valid return [m].
+    pub max_range_m: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            min_range_m: 0.5,
+            max_range_m: 3.5,
+        }
+    }
+}
+
+/// How a cloud is read: a scene with a table, or one segmented object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CloudMode {
+    /// Find a table; when there is none, accept the cloud as one segmented
+    /// object only if it is object-sized.
+    Auto,
+    /// A scene: a table with an object on it is required.
+    Scene,
+    /// Already one object: no table removal, no range limits.
+    Segmented,
+}
+
+/// Stage A: isolating the object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IsolateConfig {
+    pub mode: CloudMode,
+    /// Voxel-grid cell edge for the object points [m].
+    pub voxel_size_m: f64,
+    /// RANSAC inlier distance for the table plane [m].
+    pub ransac_threshold_m: f64,
+    /// RANSAC hypotheses per plane.
+    pub ransac_iterations: u32,
+    /// Points scored per hypothesis (a random subset of the cloud).
+    pub ransac_sample_points: u32,
+    /// Seed of the RANSAC random generator (plans are deterministic).
+    pub ransac_seed: u64,
+    /// Planes tried before giving up on a table.
+    pub max_planes: u32,
+    /// Least table inliers, as a count.
+    pub min_table_points: u32,
+    /// Euclidean cluster tolerance [m].
+    pub cluster_tolerance_m: f64,
+    /// Least voxels in an object cluster.
+    pub min_cluster_points: u32,
+    /// Largest object extent along any principal axis [m].
+    pub max_object_extent_m: f64,
+    /// Highest point above the table still taken as part of an object [m].
+    pub max_object_height_m: f64,
+    /// Largest gap between a cluster's lowest point and the table [m]:
+    /// objects stand on the table.
+    pub support_gap_m: f64,
+}
+
+impl Default for IsolateConfig {
+    fn default() -> Self {
+        Self {
+            mode: CloudMode::Auto,
+            voxel_size_m: 0.004,
+            ransac_threshold_m: 0.01,
+            ransac_iterations: 200,
+            ransac_sample_points: 4000,
+            ransac_seed: 0x6772_6173_7064,
+            max_planes: 3,
+            min_table_points: 2000,
+            cluster_tolerance_m: 0.015,
+            min_cluster_points: 40,
+            max_object_extent_m: 0.40,
+            max_object_height_m: 0.50,
+            support_gap_m: 0.03,
+        }
+    }
+}
+
+/// Stages D–G: contour, graspable zone and force balance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SearchConfig {
+    /// Δy, the scan-line spacing along the object's Y axis [m].
+    pub row_step_m: f64,
+    /// Narrowest row width taken as object, not noise [m].
+    pub min_width_m: f64,
+    /// Z_max: largest |Z1 − Z2| accepted by the XOZ check [m].
+    pub z_diff_max_m: f64,
+    /// Points within this distance of a row's extreme are boundary points [m].
+    pub boundary_band_m: f64,
+    /// Tie-break: δ penalty per metre of window-centre offset from the
+    /// object centroid along Y [rad/m].
+    pub center_weight_rad_per_m: f64,
+    /// Most alternatives returned beside the best grasp.
+    pub max_alternatives: u32,
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        Self {
+            row_step_m: 0.005,
+            min_width_m: 0.005,
+            z_diff_max_m: 0.008,
+            boundary_band_m: 0.006,
+            center_weight_rad_per_m: 0.1,
+            max_alternatives: 5,
+        }
+    }
+}
+
+/// Finger collision checks against the table and the cloud.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollisionConfig {
+    /// Least height of any finger corner above the table [m].
+    pub table_clearance_m: f64,
+    /// Most scene points tolerated inside a finger's swept volume (noise).
+    pub max_points_in_finger: u32,
+}
+
+impl Default for CollisionConfig {
+    fn default() -> Self {
+        Self {
+            table_clearance_m: 0.005,
+            max_points_in_finger: 3,
+        }
+    }
+}
+
+/// Stage H: where to look from next.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NextViewConfig {
+    /// R: distance from the object centre to the next sensor position [m];
+    /// must lie inside the sensor's valid range.
+    pub distance_m: f64,
+    /// RANSAC inlier distance for the object's main plane [m].
+    pub plane_threshold_m: f64,
+}
+
+impl Default for NextViewConfig {
+    fn default() -> Self {
+        Self {
+            distance_m: 0.7,
+            plane_threshold_m: 0.006,
+        }
+    }
+}
+
+/// Which cluster is the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetSelect {
+    /// The cluster whose centroid is nearest the optical axis (the default:
+    /// the robot looks at what it wants).
+    NearestOpticalAxis,
+    /// The cluster nearest the sensor.
+    NearestSensor,
+    /// The cluster with the most points.
+    Largest,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TargetConfig {
+    pub select: TargetSelect,
+}
+
+impl Default for TargetConfig {
+    fn default() -> Self {
+        Self {
+            select: TargetSelect::NearestOpticalAxis,
+        }
+    }
+}
+
+/// A configuration value out of bounds, named by its key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    #[error("{key} = {value}: {rule}")]
+    OutOfRange {
+        key: &'static str,
+        value: f64,
+        rule: &'static str,
+    },
+    #[error("config: {0}")]
+    Parse(String),
+}
+
+impl PlannerConfig {
+    /// Parses TOML (unknown keys are errors) and validates.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks every value; the error names the first key at fault.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn positive(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 && v <= max {
+                Ok(())
+            } else {
+                Err(ConfigError::OutOfRange {
+                    key,
+                    value: v,
+                    rule: "must be positive and finite, and not absurdly large",
+                })
+            }
+        }
+        fn non_negative(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && (0.0..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::OutOfRange {
+                    key,
+                    value: v,
+                    rule: "must be zero or positive, finite, and not absurdly large",
+                })
+            }
+        }
+        fn count(key: &'static str, v: u32, min: u32, max: u32) -> Result<(), ConfigError> {
+            if (min..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::OutOfRange {
+                    key,
+                    value: v as f64,
+                    rule: "count outside its allowed range",
+                })
+            }
+        }
+        let g = &self.gripper;
+        positive("gripper.max_opening_m", g.max_opening_m, 2.0)?;
+        positive("gripper.hand_width_m", g.hand_width_m, 1.0)?;
+        positive("gripper.finger_depth_m", g.finger_depth_m, 1.0)?;
+        positive("gripper.finger_thickness_m", g.finger_thickness_m, 0.5)?;
+        non_negative("gripper.clearance_m", g.clearance_m, 0.1)?;
+        positive("gripper.pregrasp_distance_m", g.pregrasp_distance_m, 2.0)?;
+        if 2.0 * g.clearance_m >= g.max_opening_m {
+            return Err(ConfigError::OutOfRange {
+                key: "gripper.clearance_m",
+                value: g.clearance_m,
+                rule: "twice the clearance must be less than gripper.max_opening_m",
+            });
+        }
+        let s = &self.sensor;
+        non_negative("sensor.min_range_m", s.min_range_m, 100.0)?;
+        positive("sensor.max_range_m", s.max_range_m, 100.0)?;
+        if s.max_range_m <= s.min_range_m {
+            return Err(ConfigError::OutOfRange {
+                key: "sensor.max_range_m",
+                value: s.max_range_m,
+                rule: "must be greater than sensor.min_range_m",
+            });
+        }
+        let i = &self.isolate;
+        positive("isolate.voxel_size_m", i.voxel_size_m, 0.1)?;
+        if i.voxel_size_m < 0.0005 {
+            return Err(ConfigError::OutOfRange {
+                key: "isolate.voxel_size_m",
+                value: i.voxel_size_m,
+                rule: "must be at least 0.0005 m",
+            });
+        }
+        positive("isolate.ransac_threshold_m", i.ransac_threshold_m, 0.2)?;
+        count("isolate.ransac_iterations", i.ransac_iterations, 1, 100_000)?;
+        count("isolate.ransac_sample_points", i.ransac_sample_points, 10, 10_000_000)?;
+        count("isolate.max_planes", i.max_planes, 1, 10)?;
+        count("isolate.min_table_points", i.min_table_points, 3, u32::MAX)?;
+        positive("isolate.cluster_tolerance_m", i.cluster_tolerance_m, 0.5)?;
+        count("isolate.min_cluster_points", i.min_cluster_points, 3, u32::MAX)?;
+        positive("isolate.max_object_extent_m", i.max_object_extent_m, 10.0)?;
+        positive("isolate.max_object_height_m", i.max_object_height_m, 10.0)?;
+        non_negative("isolate.support_gap_m", i.support_gap_m, 1.0)?;
+        if i.cluster_tolerance_m < i.voxel_size_m {
+            return Err(ConfigError::OutOfRange {
+                key: "isolate.cluster_tolerance_m",
+                value: i.cluster_tolerance_m,
+                rule: "must be at least isolate.voxel_size_m, or every voxel is its own cluster",
+            });
+        }
+        let r = &self.search;
+        positive("search.row_step_m", r.row_step_m, 0.1)?;
+        non_negative("search.min_width_m", r.min_width_m, 1.0)?;
+        positive("search.z_diff_max_m", r.z_diff_max_m, 1.0)?;
+        positive("search.boundary_band_m", r.boundary_band_m, 0.1)?;
+        non_negative("search.center_weight_rad_per_m", r.center_weight_rad_per_m, 100.0)?;
+        count("search.max_alternatives", r.max_alternatives, 0, 1000)?;
+        if r.row_step_m * 2.0 > g.hand_width_m {
+            return Err(ConfigError::OutOfRange {
+                key: "search.row_step_m",
+                value: r.row_step_m,
+                rule: "must be at most half of gripper.hand_width_m, so a window has two rows to fit",
+            });
+        }
+        non_negative("collision.table_clearance_m", self.collision.table_clearance_m, 1.0)?;
+        let n = &self.next_view;
+        positive("next_view.distance_m", n.distance_m, 100.0)?;
+        positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;
+        if !(s.min_range_m..=s.max_range_m).contains(&n.distance_m) {
+            return Err(ConfigError::OutOfRange {
+                key: "next_view.distance_m",
+                value: n.distance_m,
+                rule: "must lie within [sensor.min_range_m, sensor.max_range_m]",
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_roundtrip_through_toml() {
+        let c = PlannerConfig::default();
+        c.validate().unwrap();
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(PlannerConfig::from_toml(&text).unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let e = PlannerConfig::from_toml("[gripper]\nmax_openin_m = 0.1\n").unwrap_err();
+        assert!(e.to_string().contains("max_openin_m"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let e = PlannerConfig::from_toml("[next_view]\ndistance_m = 0.2\n").unwrap_err();
+        assert!(e.to_string().contains("next_view.distance_m"), "{e}");
+        let e = PlannerConfig::from_toml("[gripper]\nhand_width_m = -1\n").unwrap_err();
+        assert!(e.to_string().contains("gripper.hand_width_m"), "{e}");
+    }
+
+    #[test]
+    fn partial_file_keeps_other_defaults() {
+        let c = PlannerConfig::from_toml("[gripper]\nmax_opening_m = 0.085\n").unwrap();
+        assert_eq!(c.gripper.max_opening_m, 0.085);
+        assert_eq!(c.gripper.hand_width_m, GripperConfig::default().hand_width_m);
+    }
+}

@@ -1,0 +1,446 @@
+//! Stage A — isolate the object (paper §II.A).
+//!
+//! Works in the cloud frame (the sensor frame for a camera cloud). Order, for
+//! speed with the same result as the paper's: drop non-finite and out-of-range
+//! points; find the table by RANSAC on a random subset; keep what stands on
+//! the sensor's side of it; voxel-grid only those points; split them into
+//! Euclidean clusters; pick the target. The paper voxelises first — doing the
+//! table on the raw points and the voxel grid on the few points above it
+//! costs a fraction of the time and gives the table classification at full
+//! resolution.
+//!
+//! A plane counts as the table only when an object stands on it: a cluster on
+//! the sensor's side, object-sized, whose lowest point is within
+//! `support_gap_m` of the plane. That is what keeps a carton's front face, a
+//! wall or a floor seen from afar from being taken for a table.
+
+use nalgebra::{Point3, Unit, Vector3};
+use rustc_hash::FxHashMap;
+
+use super::config::{CloudMode, IsolateConfig, PlannerConfig, TargetSelect};
+use super::geom::{principal, ransac_plane, Plane, SplitMix64};
+use crate::cloud::{is_finite, PointCloud};
+
+/// Coordinates beyond this are treated as invalid [m] (keeps voxel keys exact).
+const MAX_COORD_M: f64 = 500.0;
+
+/// How the object was told apart from the rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Segmentation {
+    /// A table plane was found and the object stands on it.
+    Table,
+    /// The cloud was taken as one already-segmented object.
+    Segmented,
+}
+
+/// The table plane found in the cloud frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Table {
+    /// Normal points to the sensor's side (up, for a table seen from above).
+    pub plane: Plane,
+    /// Finite, in-range points within the RANSAC threshold of the plane.
+    pub inliers: usize,
+}
+
+/// Point counts through stage A.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct IsolateCounts {
+    pub input: usize,
+    pub finite_in_range: usize,
+    pub table_inliers: usize,
+    pub above_table: usize,
+    pub voxels: usize,
+    pub clusters: usize,
+    pub object_voxels: usize,
+    pub planes_tried: usize,
+}
+
+/// Stage A's result: cloud-frame points.
+#[derive(Debug, Clone)]
+pub struct Isolated {
+    pub segmentation: Segmentation,
+    pub table: Option<Table>,
+    /// The target's voxel centroids.
+    pub object: Vec<Point3<f64>>,
+    /// Every other non-table voxel (other objects, clutter): obstacles.
+    pub obstacles: Vec<Point3<f64>>,
+    pub counts: IsolateCounts,
+    /// Voxel keys of the target, for mapping back to input points.
+    target_keys: Vec<u64>,
+    voxel_size_m: f64,
+}
+
+impl Isolated {
+    /// Indices into the input cloud of the points that fell into the target's
+    /// voxels (and lie above the table, if any). For diagnostics and scoring.
+    pub fn target_point_indices(&self, cloud: &PointCloud) -> Vec<usize> {
+        let keys: rustc_hash::FxHashSet<u64> = self.target_keys.iter().copied().collect();
+        cloud
+            .points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| is_finite(p))
+            .filter(|(_, p)| {
+                let q = to_point(p);
+                keys.contains(&voxel_key(&q, self.voxel_size_m))
+            })
+            .map(|(i, _)| i)
+            .collect()
+    }
+}
+
+/// Why no object could be isolated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoObject {
+    pub reason: String,
+    pub counts: IsolateCounts,
+}
+
+#[inline]
+fn to_point(p: &[f32; 3]) -> Point3<f64> {
+    Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+}
+
+/// Runs stage A on `cloud`.
+pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, NoObject> {
+    let cfg = &config.isolate;
+    let origin = cloud.sensor_origin();
+    let axis = Unit::new_normalize(cloud.cloud_from_sensor.rotation * Vector3::z());
+    let mut counts = IsolateCounts {
+        input: cloud.points.len(),
+        ..Default::default()
+    };
+    let segmented_only = cfg.mode == CloudMode::Segmented;
+    let (lo, hi) = (config.sensor.min_range_m, config.sensor.max_range_m);
+    let points: Vec<Point3<f64>> = cloud
+        .points
+        .iter()
+        .filter(|p| is_finite(p))
+        .map(to_point)
+        .filter(|p| p.coords.amax() <= MAX_COORD_M)
+        .filter(|p| segmented_only || (lo..=hi).contains(&(p - origin).norm()))
+        .collect();
+    counts.finite_in_range = points.len();
+    if points.len() < cfg.min_cluster_points as usize {
+        return Err(NoObject {
+            reason: format!(
+                "only {} finite points within the sensor range {lo}–{hi} m (need {})",
+                points.len(),
+                cfg.min_cluster_points
+            ),
+            counts,
+        });
+    }
+
+    if !segmented_only {
+        let mut rng = SplitMix64::new(cfg.ransac_seed);
+        let mut remaining = points.clone();
+        for _ in 0..cfg.max_planes {
+            counts.planes_tried += 1;
+            let Some((plane, _)) = ransac_plane(
+                &remaining,
+                cfg.ransac_threshold_m,
+                cfg.ransac_iterations,
+                cfg.ransac_sample_points as usize,
+                &mut rng,
+            ) else {
+                break;
+            };
+            let plane = plane.facing(&origin);
+            let inliers = points
+                .iter()
+                .filter(|p| plane.distance(p).abs() <= cfg.ransac_threshold_m)
+                .count();
+            if inliers < cfg.min_table_points as usize {
+                break;
+            }
+            let above: Vec<Point3<f64>> = points
+                .iter()
+                .filter(|p| {
+                    let d = plane.distance(p);
+                    d > cfg.ransac_threshold_m && d <= cfg.max_object_height_m
+                })
+                .copied()
+                .collect();
+            let voxels = voxel_grid(&above, cfg.voxel_size_m);
+            let clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
+            let candidates: Vec<&Vec<usize>> = clusters
+                .iter()
+                .filter(|c| is_object_sized(c, &voxels, cfg))
+                .filter(|c| {
+                    let lowest = c
+                        .iter()
+                        .map(|&i| plane.distance(&voxels[i].0))
+                        .fold(f64::INFINITY, f64::min);
+                    lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
+                })
+                .collect();
+            if let Some(target) = select(&candidates, &voxels, &origin, &axis, cfg, config) {
+                counts.table_inliers = inliers;
+                counts.above_table = above.len();
+                counts.voxels = voxels.len();
+                counts.clusters = clusters.len();
+                return Ok(finish(
+                    Segmentation::Table,
+                    Some(Table { plane, inliers }),
+                    target,
+                    &voxels,
+                    counts,
+                    cfg.voxel_size_m,
+                ));
+            }
+            remaining.retain(|p| plane.distance(p).abs() > cfg.ransac_threshold_m);
+            if remaining.len() < cfg.min_table_points as usize {
+                break;
+            }
+        }
+        if cfg.mode == CloudMode::Scene {
+            return Err(NoObject {
+                reason: format!(
+                    "no table plane with an object standing on it (tried {} planes)",
+                    counts.planes_tried
+                ),
+                counts,
+            });
+        }
+        // Auto: only an object-sized cloud may be taken as one segmented object.
+        let extent = extent_of(&points);
+        if extent > cfg.max_object_extent_m {
+            return Err(NoObject {
+                reason: format!(
+                    "no table plane with an object standing on it (tried {} planes), and the \
+                     cloud spans {extent:.2} m, more than isolate.max_object_extent_m = {} m, \
+                     so it is not one segmented object",
+                    counts.planes_tried, cfg.max_object_extent_m
+                ),
+                counts,
+            });
+        }
+    }
+
+    // One segmented object: cluster and keep the selected cluster.
+    let voxels = voxel_grid(&points, cfg.voxel_size_m);
+    let clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
+    let candidates: Vec<&Vec<usize>> = clusters
+        .iter()
+        .filter(|c| is_object_sized(c, &voxels, cfg))
+        .collect();
+    counts.voxels = voxels.len();
+    counts.clusters = clusters.len();
+    match select(&candidates, &voxels, &origin, &axis, cfg, config) {
+        Some(target) => Ok(finish(
+            Segmentation::Segmented,
+            None,
+            target,
+            &voxels,
+            counts,
+            cfg.voxel_size_m,
+        )),
+        None => Err(NoObject {
+            reason: format!(
+                "no object-sized cluster: {} clusters, none with at least {} voxels and an \
+                 extent under {} m",
+                clusters.len(),
+                cfg.min_cluster_points,
+                cfg.max_object_extent_m
+            ),
+            counts,
+        }),
+    }
+}
+
+fn finish(
+    segmentation: Segmentation,
+    table: Option<Table>,
+    target: &[usize],
+    voxels: &[(Point3<f64>, u64)],
+    mut counts: IsolateCounts,
+    voxel_size_m: f64,
+) -> Isolated {
+    let mut in_target = vec![false; voxels.len()];
+    for &i in target {
+        in_target[i] = true;
+    }
+    let object: Vec<Point3<f64>> = target.iter().map(|&i| voxels[i].0).collect();
+    let obstacles = voxels
+        .iter()
+        .zip(&in_target)
+        .filter(|(_, t)| !**t)
+        .map(|(v, _)| v.0)
+        .collect();
+    counts.object_voxels = object.len();
+    Isolated {
+        segmentation,
+        table,
+        object,
+        obstacles,
+        counts,
+        target_keys: target.iter().map(|&i| voxels[i].1).collect(),
+        voxel_size_m,
+    }
+}
+
+fn extent_of(points: &[Point3<f64>]) -> f64 {
+    let Some(pc) = principal(points) else {
+        return 0.0;
+    };
+    pc.axes
+        .iter()
+        .map(|a| {
+            let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                let t = a.dot(&(p - pc.centroid));
+                (lo.min(t), hi.max(t))
+            });
+            hi - lo
+        })
+        .fold(0.0, f64::max)
+}
+
+fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &IsolateConfig) -> bool {
+    if cluster.len() < cfg.min_cluster_points as usize {
+        return false;
+    }
+    let pts: Vec<Point3<f64>> = cluster.iter().map(|&i| voxels[i].0).collect();
+    extent_of(&pts) <= cfg.max_object_extent_m
+}
+
+fn select<'a>(
+    candidates: &[&'a Vec<usize>],
+    voxels: &[(Point3<f64>, u64)],
+    origin: &Point3<f64>,
+    axis: &Unit<Vector3<f64>>,
+    _cfg: &IsolateConfig,
+    config: &PlannerConfig,
+) -> Option<&'a Vec<usize>> {
+    let score = |c: &Vec<usize>| -> f64 {
+        let n = c.len() as f64;
+        let centroid = Point3::from(c.iter().map(|&i| voxels[i].0.coords).sum::<Vector3<f64>>() / n);
+        let d = centroid - origin;
+        match config.target.select {
+            // Distance to the optical axis as a line, so a viewpoint whose
+            // rotation flips the axis (PCL's `0 1 0 0`) picks the same object.
+            TargetSelect::NearestOpticalAxis => (d - axis.as_ref() * d.dot(axis)).norm(),
+            TargetSelect::NearestSensor => d.norm(),
+            TargetSelect::Largest => -n,
+        }
+    };
+    candidates
+        .iter()
+        .copied()
+        .min_by(|a, b| score(a).total_cmp(&score(b)))
+}
+
+/// Packs a voxel index triple into one key (21 bits per axis).
+#[inline]
+fn voxel_key(p: &Point3<f64>, size: f64) -> u64 {
+    let k = |v: f64| ((v / size).floor() as i64 + (1 << 20)) as u64 & 0x1F_FFFF;
+    (k(p.x) << 42) | (k(p.y) << 21) | k(p.z)
+}
+
+/// Voxel-grid downsampling: the centroid of the points in each occupied cell,
+/// with the cell's key. Output order is deterministic.
+pub fn voxel_grid(points: &[Point3<f64>], size: f64) -> Vec<(Point3<f64>, u64)> {
+    let mut cells: FxHashMap<u64, (Vector3<f64>, u32)> = FxHashMap::default();
+    cells.reserve(points.len() / 4);
+    let mut order: Vec<u64> = Vec::new();
+    for p in points {
+        let key = voxel_key(p, size);
+        let e = cells.entry(key).or_insert_with(|| {
+            order.push(key);
+            (Vector3::zeros(), 0)
+        });
+        e.0 += p.coords;
+        e.1 += 1;
+    }
+    order
+        .into_iter()
+        .map(|k| {
+            let (sum, n) = cells[&k];
+            (Point3::from(sum / n as f64), k)
+        })
+        .collect()
+}
+
+/// Euclidean clustering: connected components of points closer than
+/// `tolerance`, found through a hash grid of `tolerance`-sized cells.
+/// Clusters are returned largest first.
+pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<Vec<usize>> {
+    let cell = |p: &Point3<f64>| {
+        [
+            (p.x / tolerance).floor() as i64,
+            (p.y / tolerance).floor() as i64,
+            (p.z / tolerance).floor() as i64,
+        ]
+    };
+    let mut grid: FxHashMap<[i64; 3], Vec<usize>> = FxHashMap::default();
+    for (i, (p, _)) in points.iter().enumerate() {
+        grid.entry(cell(p)).or_default().push(i);
+    }
+    let mut parent: Vec<usize> = (0..points.len()).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let tol2 = tolerance * tolerance;
+    for (i, (p, _)) in points.iter().enumerate() {
+        let c = cell(p);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(members) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    for &j in members {
+                        if j <= i || (points[j].0 - p).norm_squared() > tol2 {
+                            continue;
+                        }
+                        let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                        if a != b {
+                            parent[a.max(b)] = a.min(b);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut by_root: FxHashMap<usize, Vec<usize>> = FxHashMap::default();
+    for i in 0..points.len() {
+        let r = find(&mut parent, i);
+        by_root.entry(r).or_default().push(i);
+    }
+    let mut clusters: Vec<Vec<usize>> = by_root.into_values().collect();
+    clusters.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    clusters
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clusters_split_at_the_tolerance() {
+        let mut pts: Vec<Point3<f64>> = (0..20).map(|i| Point3::new(i as f64 * 0.005, 0.0, 0.0)).collect();
+        pts.extend((0..10).map(|i| Point3::new(0.2 + i as f64 * 0.005, 0.0, 0.0)));
+        let with_keys: Vec<_> = pts.iter().map(|p| (*p, 0)).collect();
+        let c = euclidean_clusters(&with_keys, 0.01);
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0].len(), 20);
+        assert_eq!(c[1].len(), 10);
+    }
+
+    #[test]
+    fn voxel_grid_averages_cells() {
+        let pts = [
+            Point3::new(0.001, 0.001, 0.001),
+            Point3::new(0.003, 0.003, 0.003),
+            Point3::new(0.011, 0.0, 0.0),
+        ];
+        let v = voxel_grid(&pts, 0.01);
+        assert_eq!(v.len(), 2);
+        assert!((v[0].0 - Point3::new(0.002, 0.002, 0.002)).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,4 @@
+//! The Lei–Wisse planner.
+pub mod config;
+pub mod geom;
+pub mod isolate;

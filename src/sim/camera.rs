@@ -1,0 +1,139 @@
+//! A pinhole depth camera (optical frame: x right, y down, z forward).
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use super::scene::Scene;
+use crate::cloud::PointCloud;
+use crate::planner::geom::SplitMix64;
+
+/// Intrinsics and image size of a depth camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Camera {
+    pub width: usize,
+    pub height: usize,
+    /// Focal lengths [px].
+    pub fx: f64,
+    pub fy: f64,
+    /// Principal point [px].
+    pub cx: f64,
+    pub cy: f64,
+    /// Returns beyond this depth are dropped [m].
+    pub max_depth_m: f64,
+    /// Seed for Kinect-class axial noise σ(z) = 0.0012 + 0.0019 (z − 0.4)² m
+    /// (Nguyen, Izadi and Lovell 2012); `None` renders exact depth.
+    pub noise_seed: Option<u64>,
+}
+
+impl Camera {
+    /// A Kinect v1 / Asus Xtion-class camera: 640×480, f = 525 px (≈ 63°×49°).
+    pub fn kinect() -> Self {
+        Self::kinect_scaled(1)
+    }
+
+    /// The same field of view at 1/`div` of the resolution.
+    pub fn kinect_scaled(div: usize) -> Self {
+        let div = div.max(1);
+        let s = div as f64;
+        Self {
+            width: 640 / div,
+            height: 480 / div,
+            fx: 525.0 / s,
+            fy: 525.0 / s,
+            cx: (640.0 / s - 1.0) / 2.0,
+            cy: (480.0 / s - 1.0) / 2.0,
+            max_depth_m: 10.0,
+            noise_seed: None,
+        }
+    }
+
+    /// Ray-casts `scene` from `world_from_sensor`; the cloud is organized and
+    /// in the sensor frame, NaN where a ray hits nothing.
+    pub fn render(&self, scene: &Scene, world_from_sensor: &Isometry3<f64>) -> PointCloud {
+        let origin = Point3::from(world_from_sensor.translation.vector);
+        let rot = world_from_sensor.rotation;
+        let mut rng = self.noise_seed.map(SplitMix64::new);
+        let mut points = Vec::with_capacity(self.width * self.height);
+        for v in 0..self.height {
+            for u in 0..self.width {
+                let d_sensor = Vector3::new(
+                    (u as f64 - self.cx) / self.fx,
+                    (v as f64 - self.cy) / self.fy,
+                    1.0,
+                );
+                let d_world = rot * d_sensor;
+                // With an unnormalised direction whose sensor z is 1, t is the depth.
+                let p = match scene.cast(&origin, &d_world) {
+                    Some(t) if t <= self.max_depth_m => {
+                        let z = match rng.as_mut() {
+                            Some(r) => {
+                                let sigma = 0.0012 + 0.0019 * (t - 0.4).powi(2);
+                                t + sigma * r.normal()
+                            }
+                            None => t,
+                        };
+                        let q = d_sensor * z;
+                        [q.x as f32, q.y as f32, q.z as f32]
+                    }
+                    _ => [f32::NAN; 3],
+                };
+                points.push(p);
+            }
+        }
+        PointCloud {
+            points,
+            width: self.width,
+            height: self.height,
+            cloud_from_sensor: Isometry3::identity(),
+        }
+    }
+}
+
+/// The camera pose at `eye` looking at `target`, image "up" towards `up`:
+/// returns `world_from_sensor` in the optical convention (z forward, y down).
+pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let mut x = z.cross(up);
+    if x.norm() < 1e-9 {
+        // Looking along `up`: any perpendicular will do.
+        x = z.cross(&Vector3::x());
+        if x.norm() < 1e-9 {
+            x = z.cross(&Vector3::y());
+        }
+    }
+    let x = x.normalize();
+    let y = z.cross(&x);
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scene::Scene;
+
+    #[test]
+    fn depth_of_a_plane_is_exact_with_noise_off() {
+        // Camera 0.5 m above the table looking straight down.
+        let scene = Scene::table_only();
+        let eye = Point3::new(0.0, 0.0, 0.5);
+        let pose = look_at(&eye, &Point3::origin(), &Vector3::x());
+        let cloud = Camera::kinect_scaled(4).render(&scene, &pose);
+        let finite: Vec<_> = cloud.points.iter().filter(|p| p[2].is_finite()).collect();
+        assert_eq!(finite.len(), cloud.points.len());
+        for p in finite {
+            assert!((p[2] - 0.5).abs() < 1e-6, "{p:?}");
+        }
+    }
+
+    #[test]
+    fn look_at_is_a_right_handed_optical_frame() {
+        let pose = look_at(&Point3::new(-1.0, 0.0, 0.5), &Point3::new(0.0, 0.0, 0.5), &Vector3::z());
+        let r = pose.rotation.to_rotation_matrix();
+        assert!((r.matrix().column(2) - Vector3::x()).norm() < 1e-12);
+        assert!((r.matrix().column(1) + Vector3::z()).norm() < 1e-12);
+        assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+    }
+}

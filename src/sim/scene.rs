@@ -1,0 +1,311 @@
+//! Scene primitives and analytic ray casting (world frame, z up, table top at
+//! z = 0).
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+/// A primitive surface in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Primitive {
+    /// The table top: the rectangle `|x − cx| ≤ half_x`, `|y − cy| ≤ half_y` at z = `z`.
+    Table {
+        center: Point3<f64>,
+        half_x: f64,
+        half_y: f64,
+    },
+    /// A solid of revolution about a vertical axis through `axis_xy`:
+    /// radius linear between the `(z, r)` profile points (z ascending), closed
+    /// by a flat cap at the top.
+    Revolved {
+        axis_xy: [f64; 2],
+        profile: Vec<(f64, f64)>,
+    },
+    /// A box; `world_from_box` places its centre, `half` its half extents.
+    Cuboid {
+        world_from_box: Isometry3<f64>,
+        half: Vector3<f64>,
+    },
+}
+
+/// A built-in object, dimensions in metres.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    /// Upright cylinder.
+    Cylinder { radius: f64, height: f64 },
+    /// Standing box: `x` and `y` footprint before yaw, `z` height.
+    Box { x: f64, y: f64, z: f64 },
+    /// A revolved profile `(z, r)`, bottom to top.
+    Profile(Vec<(f64, f64)>),
+    /// A revolved body with a box handle on its +x side (a cup).
+    Cup {
+        profile: Vec<(f64, f64)>,
+        handle: Vector3<f64>,
+    },
+}
+
+impl Shape {
+    /// Built-in shapes by name:
+    /// - `bottle`: a sport water bottle, body r 0.035 m to 0.16 m, shoulder
+    ///   tapering to a neck r 0.014 m, 0.24 m tall;
+    /// - `cup`: an Ikea-style cup, r 0.036 m at the foot to 0.042 m at the rim,
+    ///   0.10 m tall, with a 0.03 m handle;
+    /// - `box`: an oatmeal box, 0.07 × 0.14 × 0.20 m (narrow face towards −x);
+    /// - `can`: a cylinder r 0.033 m, 0.12 m tall;
+    /// - `spray`: a spray bottle, body r 0.04 m to 0.15 m, then a 0.02 m neck
+    ///   and a 0.03 m trigger head, 0.24 m tall.
+    pub fn builtin(name: &str) -> Option<Self> {
+        Some(match name {
+            "bottle" => Self::Profile(vec![
+                (0.0, 0.035),
+                (0.16, 0.035),
+                (0.21, 0.014),
+                (0.24, 0.014),
+            ]),
+            "cup" => Self::Cup {
+                profile: vec![(0.0, 0.036), (0.10, 0.042)],
+                handle: Vector3::new(0.03, 0.012, 0.06),
+            },
+            "box" => Self::Box {
+                x: 0.07,
+                y: 0.14,
+                z: 0.20,
+            },
+            "can" => Self::Cylinder {
+                radius: 0.033,
+                height: 0.12,
+            },
+            "spray" => Self::Profile(vec![
+                (0.0, 0.04),
+                (0.15, 0.04),
+                (0.17, 0.02),
+                (0.20, 0.02),
+                (0.20, 0.03),
+                (0.24, 0.03),
+            ]),
+            _ => return None,
+        })
+    }
+
+    /// Names accepted by [`Shape::builtin`].
+    pub const BUILTIN: [&'static str; 5] = ["bottle", "cup", "box", "can", "spray"];
+
+    fn height(&self) -> f64 {
+        match self {
+            Self::Cylinder { height, .. } => *height,
+            Self::Box { z, .. } => *z,
+            Self::Profile(p) | Self::Cup { profile: p, .. } => p.last().map_or(0.0, |q| q.0),
+        }
+    }
+
+    /// The primitives of this shape standing at the origin, turned by `yaw`.
+    fn primitives(&self, yaw: f64) -> Vec<Primitive> {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        match self {
+            Self::Cylinder { radius, height } => vec![Primitive::Revolved {
+                axis_xy: [0.0, 0.0],
+                profile: vec![(0.0, *radius), (*height, *radius)],
+            }],
+            Self::Box { x, y, z } => vec![Primitive::Cuboid {
+                world_from_box: Isometry3::from_parts(Translation3::new(0.0, 0.0, z / 2.0), rot),
+                half: Vector3::new(x / 2.0, y / 2.0, z / 2.0),
+            }],
+            Self::Profile(p) => vec![Primitive::Revolved {
+                axis_xy: [0.0, 0.0],
+                profile: p.clone(),
+            }],
+            Self::Cup { profile, handle } => {
+                let r_mid = profile.iter().map(|q| q.1).fold(0.0, f64::max);
+                let h = self.height();
+                let centre = rot * Vector3::new(r_mid + handle.x / 2.0 - 0.004, 0.0, h * 0.55);
+                vec![
+                    Primitive::Revolved {
+                        axis_xy: [0.0, 0.0],
+                        profile: profile.clone(),
+                    },
+                    Primitive::Cuboid {
+                        world_from_box: Isometry3::from_parts(Translation3::from(centre), rot),
+                        half: handle / 2.0,
+                    },
+                ]
+            }
+        }
+    }
+}
+
+/// A table with objects on it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub primitives: Vec<Primitive>,
+}
+
+impl Scene {
+    /// A 1.2 × 0.8 m table top at z = 0, centred at the origin.
+    pub fn table_only() -> Self {
+        Self {
+            primitives: vec![Primitive::Table {
+                center: Point3::origin(),
+                half_x: 0.6,
+                half_y: 0.4,
+            }],
+        }
+    }
+
+    /// `shape` standing at the origin on the table, turned by `yaw` [rad].
+    pub fn tabletop(shape: Shape, yaw: f64) -> Self {
+        let mut s = Self::table_only();
+        s.primitives.extend(shape.primitives(yaw));
+        s
+    }
+
+    /// Height of the tallest object [m].
+    pub fn objects_height(&self) -> f64 {
+        self.primitives
+            .iter()
+            .map(|p| match p {
+                Primitive::Table { .. } => 0.0,
+                Primitive::Revolved { profile, .. } => profile.last().map_or(0.0, |q| q.0),
+                Primitive::Cuboid {
+                    world_from_box,
+                    half,
+                } => world_from_box.translation.vector.z + half.z,
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The smallest ray parameter `t > 0` at which `origin + t·dir` hits a surface.
+    pub fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        self.primitives
+            .iter()
+            .filter_map(|p| p.cast(origin, dir))
+            .min_by(f64::total_cmp)
+    }
+}
+
+const EPS: f64 = 1e-9;
+
+impl Primitive {
+    fn cast(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+        match self {
+            Self::Table {
+                center,
+                half_x,
+                half_y,
+            } => {
+                if d.z.abs() < EPS {
+                    return None;
+                }
+                let t = (center.z - o.z) / d.z;
+                let p = o + d * t;
+                (t > EPS && (p.x - center.x).abs() <= *half_x && (p.y - center.y).abs() <= *half_y)
+                    .then_some(t)
+            }
+            Self::Revolved { axis_xy, profile } => cast_revolved(o, d, *axis_xy, profile),
+            Self::Cuboid {
+                world_from_box,
+                half,
+            } => {
+                let inv = world_from_box.inverse();
+                let lo = inv * o;
+                let ld = inv.rotation * d;
+                let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+                for k in 0..3 {
+                    if ld[k].abs() < EPS {
+                        if lo[k].abs() > half[k] {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let a = (-half[k] - lo[k]) / ld[k];
+                    let b = (half[k] - lo[k]) / ld[k];
+                    t0 = t0.max(a.min(b));
+                    t1 = t1.min(a.max(b));
+                }
+                (t0 <= t1 && t0 > EPS).then_some(t0)
+            }
+        }
+    }
+}
+
+fn cast_revolved(o: &Point3<f64>, d: &Vector3<f64>, axis: [f64; 2], profile: &[(f64, f64)]) -> Option<f64> {
+    let qx = o.x - axis[0];
+    let qy = o.y - axis[1];
+    let mut best: Option<f64> = None;
+    let mut consider = |t: f64| {
+        if t > EPS && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    for w in profile.windows(2) {
+        let ((z0, r0), (z1, r1)) = (w[0], w[1]);
+        if z1 - z0 < EPS {
+            // A flat step: an annulus between r0 and r1 at z0.
+            if d.z.abs() > EPS {
+                let t = (z0 - o.z) / d.z;
+                let r = ((qx + t * d.x).powi(2) + (qy + t * d.y).powi(2)).sqrt();
+                if r >= r0.min(r1) && r <= r0.max(r1) {
+                    consider(t);
+                }
+            }
+            continue;
+        }
+        let k = (r1 - r0) / (z1 - z0);
+        let a0 = r0 - k * z0 + k * o.z; // radius at the ray origin's height
+        let a = d.x * d.x + d.y * d.y - k * k * d.z * d.z;
+        let b = 2.0 * (qx * d.x + qy * d.y - k * d.z * a0);
+        let c = qx * qx + qy * qy - a0 * a0;
+        let mut roots = [f64::NAN; 2];
+        if a.abs() < EPS {
+            if b.abs() > EPS {
+                roots[0] = -c / b;
+            }
+        } else {
+            let disc = b * b - 4.0 * a * c;
+            if disc >= 0.0 {
+                let s = disc.sqrt();
+                roots = [(-b - s) / (2.0 * a), (-b + s) / (2.0 * a)];
+            }
+        }
+        for t in roots {
+            if !t.is_finite() {
+                continue;
+            }
+            let z = o.z + t * d.z;
+            // The radius must be non-negative there (not the mirrored cone).
+            if z >= z0 - EPS && z <= z1 + EPS && a0 + k * t * d.z >= 0.0 {
+                consider(t);
+            }
+        }
+    }
+    // Top cap.
+    if let Some(&(zt, rt)) = profile.last() {
+        if d.z.abs() > EPS && rt > 0.0 {
+            let t = (zt - o.z) / d.z;
+            if (qx + t * d.x).powi(2) + (qy + t * d.y).powi(2) <= rt * rt {
+                consider(t);
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_hits_cylinder_side_at_its_radius() {
+        let s = Scene::tabletop(Shape::Cylinder { radius: 0.05, height: 0.2 }, 0.0);
+        let t = s.cast(&Point3::new(-1.0, 0.0, 0.1), &Vector3::x()).unwrap();
+        assert!((t - 0.95).abs() < 1e-9);
+        // From above: the cap.
+        let t = s.cast(&Point3::new(0.0, 0.0, 1.0), &-Vector3::z()).unwrap();
+        assert!((t - 0.8).abs() < 1e-9);
+    }
+
+    #[test]
+    fn ray_hits_rotated_box_face() {
+        let s = Scene::tabletop(Shape::Box { x: 0.1, y: 0.2, z: 0.3 }, std::f64::consts::FRAC_PI_2);
+        // Turned 90°: the 0.2 side now runs along x.
+        let t = s.cast(&Point3::new(-1.0, 0.0, 0.1), &Vector3::x()).unwrap();
+        assert!((t - 0.9).abs() < 1e-9);
+    }
+}
