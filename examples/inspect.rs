@@ -6,9 +6,21 @@ fn main() {
         let mut lo = [f32::MAX; 3];
         let mut hi = [f32::MIN; 3];
         for p in c.points.iter().filter(|p| graspd::cloud::is_finite(p)) {
-            for k in 0..3 { lo[k] = lo[k].min(p[k]); hi[k] = hi[k].max(p[k]); }
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
         }
-        println!("{a}: {}x{} finite {} lo {:?} hi {:?} vp {:?} {:?}", c.width, c.height, c.finite_count(), lo, hi, c.cloud_from_sensor.translation.vector, c.cloud_from_sensor.rotation, );
+        println!(
+            "{a}: {}x{} finite {} lo {:?} hi {:?} vp {:?} {:?}",
+            c.width,
+            c.height,
+            c.finite_count(),
+            lo,
+            hi,
+            c.cloud_from_sensor.translation.vector,
+            c.cloud_from_sensor.rotation,
+        );
         println!("  load {:?}", t.elapsed());
     }
 }

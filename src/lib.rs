@@ -3,6 +3,8 @@
 //! - [`planner`]: the algorithm, pure and synchronous.
 //! - [`cloud`]: point clouds and their file formats.
 //! - [`sim`]: synthetic tabletop scenes seen by a depth camera.
+pub mod cli;
 pub mod cloud;
 pub mod planner;
 pub mod sim;
+pub mod svg;

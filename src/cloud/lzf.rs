@@ -15,10 +15,14 @@ pub(crate) fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, S
             // Literal run of ctrl + 1 bytes.
             let len = ctrl + 1;
             if i + len > input.len() {
-                return Err(format!("literal run of {len} bytes past the end of the stream"));
+                return Err(format!(
+                    "literal run of {len} bytes past the end of the stream"
+                ));
             }
             if out.len() + len > expected_len {
-                return Err(format!("stream expands past the declared {expected_len} bytes"));
+                return Err(format!(
+                    "stream expands past the declared {expected_len} bytes"
+                ));
             }
             out.extend_from_slice(&input[i..i + len]);
             i += len;
@@ -44,7 +48,9 @@ pub(crate) fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, S
                 ));
             }
             if out.len() + len > expected_len {
-                return Err(format!("stream expands past the declared {expected_len} bytes"));
+                return Err(format!(
+                    "stream expands past the declared {expected_len} bytes"
+                ));
             }
             let start = out.len() - distance;
             for k in 0..len {
@@ -82,7 +88,9 @@ mod tests {
     #[test]
     fn rejects_reference_before_start() {
         let stream = [0u8, b'a', (1 << 5), 5];
-        assert!(decompress(&stream, 4).unwrap_err().contains("before the start"));
+        assert!(decompress(&stream, 4)
+            .unwrap_err()
+            .contains("before the start"));
     }
 
     #[test]

@@ -416,7 +416,9 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, CloudError> {
                     )));
                 }
                 if points > MAX_POINTS {
-                    return Err(err(format!("POINTS {points} exceeds the limit {MAX_POINTS}")));
+                    return Err(err(format!(
+                        "POINTS {points} exceeds the limit {MAX_POINTS}"
+                    )));
                 }
                 return Ok(Header {
                     fields,
@@ -480,20 +482,25 @@ mod tests {
 
     #[test]
     fn ascii_short_data_is_an_error_naming_the_file() {
-        let e = parse(&format!("{HEAD}1.25 2.25 3.25 10\n")).unwrap_err().to_string();
+        let e = parse(&format!("{HEAD}1.25 2.25 3.25 10\n"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("test.pcd") && e.contains("ends after 1"), "{e}");
     }
 
     #[test]
     fn lying_point_count_does_not_allocate() {
-        let head = HEAD.replace("WIDTH 2", "WIDTH 40000000").replace("POINTS 2", "POINTS 40000000");
+        let head = HEAD
+            .replace("WIDTH 2", "WIDTH 40000000")
+            .replace("POINTS 2", "POINTS 40000000");
         let e = parse(&format!("{head}1 2 3 0\n")).unwrap_err().to_string();
         assert!(e.contains("cannot fit"), "{e}");
     }
 
     #[test]
     fn binary_roundtrip_and_truncation() {
-        let mut bytes = b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nDATA binary\n".to_vec();
+        let mut bytes =
+            b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nDATA binary\n".to_vec();
         for v in [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0] {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
@@ -509,15 +516,25 @@ mod tests {
     fn viewpoint_is_cloud_from_sensor_and_zero_quaternion_is_identity() {
         let head = HEAD.replace("POINTS 2", "VIEWPOINT 1 2 3 0 0 0 0\nPOINTS 2");
         let pcd = parse(&format!("{head}1 2 3 0\n0 0 0 0\n")).unwrap();
-        assert_eq!(pcd.cloud.sensor_origin(), nalgebra::Point3::new(1.0, 2.0, 3.0));
-        assert_eq!(pcd.cloud.cloud_from_sensor.rotation, UnitQuaternion::identity());
+        assert_eq!(
+            pcd.cloud.sensor_origin(),
+            nalgebra::Point3::new(1.0, 2.0, 3.0)
+        );
+        assert_eq!(
+            pcd.cloud.cloud_from_sensor.rotation,
+            UnitQuaternion::identity()
+        );
     }
 
     #[test]
     fn header_errors_name_the_key() {
-        let e = parse(&HEAD.replace("TYPE F F F I", "TYPE F F F Q")).unwrap_err().to_string();
+        let e = parse(&HEAD.replace("TYPE F F F I", "TYPE F F F Q"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("TYPE"), "{e}");
-        let e = parse(&HEAD.replace("FIELDS x y z rgb", "FIELDS a b c d")).unwrap_err().to_string();
+        let e = parse(&HEAD.replace("FIELDS x y z rgb", "FIELDS a b c d"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("x, y and z"), "{e}");
     }
 }

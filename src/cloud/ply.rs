@@ -183,13 +183,17 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PointCloud, CloudError> {
     let mut points = Vec::new();
     match format {
         Format::Ascii => {
-            let text = std::str::from_utf8(body).map_err(|_| derr("ascii data is not text".into()))?;
+            let text =
+                std::str::from_utf8(body).map_err(|_| derr("ascii data is not text".into()))?;
             let mut rows = text.lines().filter(|l| !l.trim().is_empty());
             // Elements before the vertices: one line each.
             for e in &elements[..vk] {
                 for i in 0..e.count {
                     rows.next().ok_or_else(|| {
-                        derr(format!("element {}: data ends after {i} of {}", e.name, e.count))
+                        derr(format!(
+                            "element {}: data ends after {i} of {}",
+                            e.name, e.count
+                        ))
                     })?;
                 }
             }
@@ -305,14 +309,18 @@ mod tests {
         }
         let c = parse_ply(&b, Path::new("b.ply")).unwrap();
         assert_eq!(c.points, vec![[0.5, 1.0, 2.0], [1.5, 1.0, 2.0]]);
-        let e = parse_ply(&b[..b.len() - 3], Path::new("b.ply")).unwrap_err().to_string();
+        let e = parse_ply(&b[..b.len() - 3], Path::new("b.ply"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("b.ply") && e.contains("needs 32 bytes"), "{e}");
     }
 
     #[test]
     fn lying_vertex_count_is_refused_before_allocating() {
         let text = "ply\nformat ascii 1.0\nelement vertex 40000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n";
-        let e = parse_ply(text.as_bytes(), Path::new("c.ply")).unwrap_err().to_string();
+        let e = parse_ply(text.as_bytes(), Path::new("c.ply"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("cannot fit"), "{e}");
     }
 }

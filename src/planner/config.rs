@@ -106,6 +106,9 @@ pub struct IsolateConfig {
     pub min_cluster_points: u32,
     /// Largest object extent along any principal axis [m].
     pub max_object_extent_m: f64,
+    /// Least extent along the second principal axis [m]: slivers (a cable,
+    /// a picture frame's edge) are not objects to grasp.
+    pub min_object_extent_m: f64,
     /// Highest point above the table still taken as part of an object [m].
     pub max_object_height_m: f64,
     /// Largest gap between a cluster's lowest point and the table [m]:
@@ -125,8 +128,9 @@ impl Default for IsolateConfig {
             max_planes: 3,
             min_table_points: 2000,
             cluster_tolerance_m: 0.015,
-            min_cluster_points: 40,
+            min_cluster_points: 80,
             max_object_extent_m: 0.40,
+            min_object_extent_m: 0.02,
             max_object_height_m: 0.50,
             support_gap_m: 0.03,
         }
@@ -323,12 +327,23 @@ impl PlannerConfig {
         }
         positive("isolate.ransac_threshold_m", i.ransac_threshold_m, 0.2)?;
         count("isolate.ransac_iterations", i.ransac_iterations, 1, 100_000)?;
-        count("isolate.ransac_sample_points", i.ransac_sample_points, 10, 10_000_000)?;
+        count(
+            "isolate.ransac_sample_points",
+            i.ransac_sample_points,
+            10,
+            10_000_000,
+        )?;
         count("isolate.max_planes", i.max_planes, 1, 10)?;
         count("isolate.min_table_points", i.min_table_points, 3, u32::MAX)?;
         positive("isolate.cluster_tolerance_m", i.cluster_tolerance_m, 0.5)?;
-        count("isolate.min_cluster_points", i.min_cluster_points, 3, u32::MAX)?;
+        count(
+            "isolate.min_cluster_points",
+            i.min_cluster_points,
+            3,
+            u32::MAX,
+        )?;
         positive("isolate.max_object_extent_m", i.max_object_extent_m, 10.0)?;
+        non_negative("isolate.min_object_extent_m", i.min_object_extent_m, 10.0)?;
         positive("isolate.max_object_height_m", i.max_object_height_m, 10.0)?;
         non_negative("isolate.support_gap_m", i.support_gap_m, 1.0)?;
         if i.cluster_tolerance_m < i.voxel_size_m {
@@ -343,16 +358,25 @@ impl PlannerConfig {
         non_negative("search.min_width_m", r.min_width_m, 1.0)?;
         positive("search.z_diff_max_m", r.z_diff_max_m, 1.0)?;
         positive("search.boundary_band_m", r.boundary_band_m, 0.1)?;
-        non_negative("search.center_weight_rad_per_m", r.center_weight_rad_per_m, 100.0)?;
+        non_negative(
+            "search.center_weight_rad_per_m",
+            r.center_weight_rad_per_m,
+            100.0,
+        )?;
         count("search.max_alternatives", r.max_alternatives, 0, 1000)?;
         if r.row_step_m * 2.0 > g.hand_width_m {
             return Err(ConfigError::OutOfRange {
                 key: "search.row_step_m",
                 value: r.row_step_m,
-                rule: "must be at most half of gripper.hand_width_m, so a window has two rows to fit",
+                rule:
+                    "must be at most half of gripper.hand_width_m, so a window has two rows to fit",
             });
         }
-        non_negative("collision.table_clearance_m", self.collision.table_clearance_m, 1.0)?;
+        non_negative(
+            "collision.table_clearance_m",
+            self.collision.table_clearance_m,
+            1.0,
+        )?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;
@@ -397,6 +421,9 @@ mod tests {
     fn partial_file_keeps_other_defaults() {
         let c = PlannerConfig::from_toml("[gripper]\nmax_opening_m = 0.085\n").unwrap();
         assert_eq!(c.gripper.max_opening_m, 0.085);
-        assert_eq!(c.gripper.hand_width_m, GripperConfig::default().hand_width_m);
+        assert_eq!(
+            c.gripper.hand_width_m,
+            GripperConfig::default().hand_width_m
+        );
     }
 }

@@ -114,6 +114,16 @@ impl Plane {
         }
     }
 
+    /// The same plane after moving its points by `iso` (`n·p = d` in the old
+    /// frame becomes `(Rn)·p' = d + (Rn)·t`).
+    pub fn transformed(&self, iso: &nalgebra::Isometry3<f64>) -> Self {
+        let normal = iso.rotation * self.normal;
+        Self {
+            normal,
+            offset: self.offset + normal.dot(&iso.translation.vector),
+        }
+    }
+
     /// Least-squares plane (smallest principal axis).
     pub fn fit(points: &[Point3<f64>]) -> Option<Self> {
         let pc = principal(points)?;
@@ -143,7 +153,9 @@ pub fn ransac_plane(
     let subset: Vec<Point3<f64>> = if points.len() <= sample {
         points.to_vec()
     } else {
-        (0..sample).map(|_| points[rng.below(points.len())]).collect()
+        (0..sample)
+            .map(|_| points[rng.below(points.len())])
+            .collect()
     };
     let mut best: Option<(Plane, usize)> = None;
     for _ in 0..iterations {

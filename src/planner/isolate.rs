@@ -111,7 +111,10 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         input: cloud.points.len(),
         ..Default::default()
     };
-    let segmented_only = cfg.mode == CloudMode::Segmented;
+    // A cloud that surrounds its own sensor origin cannot be a view from it: it
+    // is an object stored in its own frame (krylon.pcd), so take it as segmented.
+    let segmented_only = cfg.mode == CloudMode::Segmented
+        || (cfg.mode == CloudMode::Auto && surrounds(&cloud.points, &origin));
     let (lo, hi) = (config.sensor.min_range_m, config.sensor.max_range_m);
     let points: Vec<Point3<f64>> = cloud
         .points
@@ -250,6 +253,18 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
     }
 }
 
+fn surrounds(points: &[[f32; 3]], origin: &Point3<f64>) -> bool {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points.iter().filter(|p| is_finite(p)) {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k] as f64);
+            hi[k] = hi[k].max(p[k] as f64);
+        }
+    }
+    (0..3).all(|k| lo[k] <= origin[k] && origin[k] <= hi[k])
+}
+
 fn finish(
     segmentation: Segmentation,
     table: Option<Table>,
@@ -281,20 +296,24 @@ fn finish(
     }
 }
 
-fn extent_of(points: &[Point3<f64>]) -> f64 {
+/// Extents along the principal axes [m], largest first.
+fn extents_of(points: &[Point3<f64>]) -> [f64; 3] {
     let Some(pc) = principal(points) else {
-        return 0.0;
+        return [0.0; 3];
     };
-    pc.axes
-        .iter()
-        .map(|a| {
-            let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+    pc.axes.map(|a| {
+        let (lo, hi) = points
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
                 let t = a.dot(&(p - pc.centroid));
                 (lo.min(t), hi.max(t))
             });
-            hi - lo
-        })
-        .fold(0.0, f64::max)
+        hi - lo
+    })
+}
+
+fn extent_of(points: &[Point3<f64>]) -> f64 {
+    extents_of(points).iter().copied().fold(0.0, f64::max)
 }
 
 fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &IsolateConfig) -> bool {
@@ -302,7 +321,8 @@ fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &Isola
         return false;
     }
     let pts: Vec<Point3<f64>> = cluster.iter().map(|&i| voxels[i].0).collect();
-    extent_of(&pts) <= cfg.max_object_extent_m
+    let e = extents_of(&pts);
+    e[0] <= cfg.max_object_extent_m && e[1] >= cfg.min_object_extent_m
 }
 
 fn select<'a>(
@@ -315,7 +335,8 @@ fn select<'a>(
 ) -> Option<&'a Vec<usize>> {
     let score = |c: &Vec<usize>| -> f64 {
         let n = c.len() as f64;
-        let centroid = Point3::from(c.iter().map(|&i| voxels[i].0.coords).sum::<Vector3<f64>>() / n);
+        let centroid =
+            Point3::from(c.iter().map(|&i| voxels[i].0.coords).sum::<Vector3<f64>>() / n);
         let d = centroid - origin;
         match config.target.select {
             // Distance to the optical axis as a line, so a viewpoint whose
@@ -423,7 +444,9 @@ mod tests {
 
     #[test]
     fn clusters_split_at_the_tolerance() {
-        let mut pts: Vec<Point3<f64>> = (0..20).map(|i| Point3::new(i as f64 * 0.005, 0.0, 0.0)).collect();
+        let mut pts: Vec<Point3<f64>> = (0..20)
+            .map(|i| Point3::new(i as f64 * 0.005, 0.0, 0.0))
+            .collect();
         pts.extend((0..10).map(|i| Point3::new(0.2 + i as f64 * 0.005, 0.0, 0.0)));
         let with_keys: Vec<_> = pts.iter().map(|p| (*p, 0)).collect();
         let c = euclidean_clusters(&with_keys, 0.01);

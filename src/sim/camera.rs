@@ -130,7 +130,11 @@ mod tests {
 
     #[test]
     fn look_at_is_a_right_handed_optical_frame() {
-        let pose = look_at(&Point3::new(-1.0, 0.0, 0.5), &Point3::new(0.0, 0.0, 0.5), &Vector3::z());
+        let pose = look_at(
+            &Point3::new(-1.0, 0.0, 0.5),
+            &Point3::new(0.0, 0.0, 0.5),
+            &Vector3::z(),
+        );
         let r = pose.rotation.to_rotation_matrix();
         assert!((r.matrix().column(2) - Vector3::x()).norm() < 1e-12);
         assert!((r.matrix().column(1) + Vector3::z()).norm() < 1e-12);

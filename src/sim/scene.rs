@@ -225,7 +225,12 @@ impl Primitive {
     }
 }
 
-fn cast_revolved(o: &Point3<f64>, d: &Vector3<f64>, axis: [f64; 2], profile: &[(f64, f64)]) -> Option<f64> {
+fn cast_revolved(
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+    axis: [f64; 2],
+    profile: &[(f64, f64)],
+) -> Option<f64> {
     let qx = o.x - axis[0];
     let qy = o.y - axis[1];
     let mut best: Option<f64> = None;
@@ -293,7 +298,13 @@ mod tests {
 
     #[test]
     fn ray_hits_cylinder_side_at_its_radius() {
-        let s = Scene::tabletop(Shape::Cylinder { radius: 0.05, height: 0.2 }, 0.0);
+        let s = Scene::tabletop(
+            Shape::Cylinder {
+                radius: 0.05,
+                height: 0.2,
+            },
+            0.0,
+        );
         let t = s.cast(&Point3::new(-1.0, 0.0, 0.1), &Vector3::x()).unwrap();
         assert!((t - 0.95).abs() < 1e-9);
         // From above: the cap.
@@ -303,7 +314,14 @@ mod tests {
 
     #[test]
     fn ray_hits_rotated_box_face() {
-        let s = Scene::tabletop(Shape::Box { x: 0.1, y: 0.2, z: 0.3 }, std::f64::consts::FRAC_PI_2);
+        let s = Scene::tabletop(
+            Shape::Box {
+                x: 0.1,
+                y: 0.2,
+                z: 0.3,
+            },
+            std::f64::consts::FRAC_PI_2,
+        );
         // Turned 90°: the 0.2 side now runs along x.
         let t = s.cast(&Point3::new(-1.0, 0.0, 0.1), &Vector3::x()).unwrap();
         assert!((t - 0.9).abs() < 1e-9);

@@ -1,0 +1,280 @@
+//! Command-line front end (`graspd plan`, `graspd report`).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+
+use crate::cloud::{read_cloud, PointCloud};
+use crate::planner::{self, Outcome, Plan, PlannerConfig};
+use crate::sim::{self, Camera, Shape};
+
+#[derive(Parser)]
+#[command(
+    name = "graspd",
+    version,
+    about = "Fast grasp planning for unknown objects (Lei & Wisse, IROS 2014)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan a grasp on one cloud (a PCD/PLY file, or a built-in synthetic scene).
+    Plan(PlanArgs),
+    /// Plan on every cloud in a folder and write docs/results.md with an SVG each.
+    Report {
+        /// Folder of .pcd / .ply clouds.
+        clouds: PathBuf,
+        /// Output folder (SVGs and results.md).
+        #[arg(long, default_value = "docs")]
+        out: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+}
+
+#[derive(clap::Args)]
+struct PlanArgs {
+    /// Cloud file (.pcd or .ply). Omit with --synthetic.
+    cloud: Option<PathBuf>,
+    /// A built-in scene instead of a file: bottle, cup, box, can, spray.
+    #[arg(long, value_name = "OBJECT")]
+    synthetic: Option<String>,
+    /// Synthetic scene: the object's yaw on the table [deg].
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    yaw_deg: f64,
+    /// Synthetic scene: camera elevation above the table [deg].
+    #[arg(long, default_value_t = 30.0)]
+    elevation_deg: f64,
+    /// Synthetic scene: camera distance from the object [m].
+    #[arg(long, default_value_t = 0.7)]
+    distance: f64,
+    /// world_from_sensor as x,y,z,qx,qy,qz,qw (m; quaternion). Default: world = the cloud file's frame (the sensor frame unless the file has a VIEWPOINT).
+    #[arg(long, value_name = "X,Y,Z,QX,QY,QZ,QW", allow_hyphen_values = true)]
+    world_from_sensor: Option<String>,
+    /// Planner configuration (TOML).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print the answer as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Draw the contour, zone and force balance (paper Fig. 2 e–i) to this SVG.
+    #[arg(long, value_name = "OUT.svg")]
+    svg: Option<PathBuf>,
+}
+
+/// Runs the command line; returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Plan(args) => run_plan(args),
+        Command::Report {
+            clouds,
+            out,
+            config,
+        } => run_report(&clouds, &out, config.as_deref()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("graspd: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load_config(path: Option<&Path>) -> Result<PlannerConfig, String> {
+    match path {
+        None => Ok(PlannerConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            PlannerConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))
+        }
+    }
+}
+
+/// Parses `x,y,z,qx,qy,qz,qw`.
+pub fn parse_pose(s: &str) -> Result<Isometry3<f64>, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("--world-from-sensor: {t:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    if v.len() != 7 || v.iter().any(|x| !x.is_finite()) {
+        return Err("--world-from-sensor needs 7 finite numbers: x,y,z,qx,qy,qz,qw".into());
+    }
+    let q = Quaternion::new(v[6], v[3], v[4], v[5]);
+    if (q.norm() - 1.0).abs() > 1e-3 {
+        return Err(format!(
+            "--world-from-sensor: quaternion norm {:.4} is not 1",
+            q.norm()
+        ));
+    }
+    Ok(Isometry3::from_parts(
+        Translation3::new(v[0], v[1], v[2]),
+        UnitQuaternion::from_quaternion(q),
+    ))
+}
+
+fn run_plan(args: PlanArgs) -> Result<(), String> {
+    let config = load_config(args.config.as_deref())?;
+    let (cloud, world_from_sensor, source): (PointCloud, Isometry3<f64>, String) =
+        match (&args.cloud, &args.synthetic) {
+            (Some(path), None) => {
+                let cloud = read_cloud(path).map_err(|e| e.to_string())?;
+                let pose = match &args.world_from_sensor {
+                    Some(s) => parse_pose(s)?,
+                    // No pose: the world is the cloud's own frame, so the answer's
+                    // numbers are in the same frame as the file's points.
+                    None => cloud.cloud_from_sensor,
+                };
+                (cloud, pose, path.display().to_string())
+            }
+            (None, Some(name)) => {
+                let shape = Shape::builtin(name).ok_or_else(|| {
+                    format!(
+                        "--synthetic {name:?}: not one of {}",
+                        Shape::BUILTIN.join(", ")
+                    )
+                })?;
+                let view = sim::tabletop_view(
+                    shape,
+                    args.yaw_deg.to_radians(),
+                    args.distance,
+                    args.elevation_deg.to_radians(),
+                    0.0,
+                    &Camera::kinect(),
+                );
+                (
+                    view.cloud,
+                    view.world_from_sensor,
+                    format!("synthetic {name} (yaw {}°)", args.yaw_deg),
+                )
+            }
+            _ => return Err("give a cloud file or --synthetic OBJECT (not both)".into()),
+        };
+    let (plan, trace) = planner::plan_traced(&cloud, &world_from_sensor, &config);
+    if let Some(svg) = &args.svg {
+        let text = crate::svg::render(&plan, &trace, &config, &source);
+        std::fs::write(svg, text).map_err(|e| format!("{}: {e}", svg.display()))?;
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&plan).map_err(|e| e.to_string())?
+        );
+    } else {
+        print!(
+            "{}",
+            describe(
+                &plan,
+                &source,
+                args.world_from_sensor.is_some() || args.synthetic.is_some()
+            )
+        );
+    }
+    Ok(())
+}
+
+fn v3(v: &[f64; 3]) -> String {
+    format!("({:+.4}, {:+.4}, {:+.4})", v[0], v[1], v[2])
+}
+
+fn q4(q: &[f64; 4]) -> String {
+    format!(
+        "(x {:+.4}, y {:+.4}, z {:+.4}, w {:+.4})",
+        q[0], q[1], q[2], q[3]
+    )
+}
+
+/// The human-readable answer; names the frame of every number.
+pub fn describe(plan: &Plan, source: &str, world_given: bool) -> String {
+    let mut s = String::new();
+    let world = if world_given {
+        "world frame"
+    } else {
+        "world frame = the cloud's frame (no --world-from-sensor)"
+    };
+    s += &format!(
+        "cloud: {source}\noutcome: {}\nreason: {}\n",
+        plan.outcome.name(),
+        plan.reason
+    );
+    match &plan.outcome {
+        Outcome::Grasp {
+            grasp,
+            alternatives,
+        } => {
+            s += &format!("grasp TCP position [m], {world}: {}\n", v3(&grasp.position));
+            s += &format!(
+                "grasp orientation (columns: x closing, y finger width, z approach), {world}: {}\n",
+                q4(&grasp.orientation)
+            );
+            s += &format!(
+                "pre-grasp position [m], {world}: {}\n",
+                v3(&grasp.pre_grasp.position)
+            );
+            s += &format!(
+                "opening {:.4} m (object {:.4} m wide), δ {:.5} rad, |Z1 − Z2| {:.5} m\n",
+                grasp.opening_m, grasp.object_width_m, grasp.delta_rad, grasp.z_diff_m
+            );
+            s += &format!("alternatives: {}\n", alternatives.len());
+        }
+        Outcome::NextView { next_view } => {
+            s += &format!(
+                "next sensor position [m], {world}: {}\n",
+                v3(&next_view.sensor_position)
+            );
+            s += &format!(
+                "next sensor orientation (world_from_sensor, z = optical axis), {world}: {}\n",
+                q4(&next_view.sensor_orientation)
+            );
+            s += &format!(
+                "rule {:?} after {:?}: α {:.4} rad, β {:+.4} rad, main plane {:.4} m, R {:.3} m\n",
+                next_view.rule,
+                next_view.trigger,
+                next_view.alpha_rad,
+                next_view.beta_rad,
+                next_view.main_plane_width_m,
+                next_view.distance_m
+            );
+        }
+        Outcome::NoObject | Outcome::NoGrasp => {}
+    }
+    if let Some(o) = &plan.object {
+        s += &format!(
+            "object centre [m], {world}: {} extent X/Y/Z {:.3}/{:.3}/{:.3} m ({:?})\n",
+            v3(&o.world_from_object.position),
+            o.extent_m[0],
+            o.extent_m[1],
+            o.extent_m[2],
+            o.segmentation
+        );
+    }
+    let d = &plan.diagnostics;
+    s += &format!(
+        "points: input {}, finite in range {}, table {}, above table {}, voxels {}, clusters {}, object {}\n",
+        d.points_input, d.points_finite_in_range, d.points_table, d.points_above_table, d.voxels, d.clusters, d.points_object
+    );
+    s += &format!(
+        "rows {}, graspable {}, windows {} (XOZ failed {}, colliding {})\n",
+        d.contour_rows, d.graspable_rows, d.windows, d.windows_xoz_failed, d.windows_colliding
+    );
+    s += &format!(
+        "time [ms]: isolate {:.2}, world {:.2}, frame {:.2}, contour {:.2}, zone {:.2}, balance {:.2}, next view {:.2}, total {:.2}\n",
+        d.isolate_ms, d.to_world_ms, d.object_frame_ms, d.contour_ms, d.zone_ms, d.balance_ms, d.next_view_ms, d.total_ms
+    );
+    s
+}
+
+fn run_report(dir: &Path, out: &Path, config: Option<&Path>) -> Result<(), String> {
+    let _ = (dir, out, config);
+    Err("report: not yet".into())
+}

@@ -1,0 +1,363 @@
+//! Stages F and G — force balance (paper §II.F–G, eq. 3), in the object frame.
+//!
+//! F: slide a window of the hand's width along Y over contiguous graspable
+//! rows; fit a line to each side (x regressed on y — the sides run along Y,
+//! so this is well conditioned where the paper's y = kx + b is not); the
+//! score is δ, the angle between the two lines, plus a small tie-break
+//! towards the object's centre. Windows are ranked by score.
+//!
+//! G: for a window, the 3-D boundary points of each side (within
+//! `boundary_band_m` of that row's extreme), their mean z (Z1, Z2); the
+//! window passes when |Z1 − Z2| < Z_max.
+//!
+//! Then the hand is placed and checked: the TCP (midway between the pad
+//! centres) at the window's centre, its pads closing along X; the palm stops
+//! `clearance_m` in front of the nearest object point in the window, and the
+//! pads must still reach the silhouette depth (Z1 + Z2)/2. The fingers' swept
+//! volume from the pre-grasp pose must stay above the table and free of other
+//! points.
+
+use std::ops::Range;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use super::config::PlannerConfig;
+use super::contour::Contour;
+use super::geom::{Plane, SideLine};
+use super::zone::Zone;
+
+/// One window of the hand's width over graspable rows.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Window {
+    /// Contour rows covered.
+    pub rows: Range<usize>,
+    /// Centre of the window along Y (object frame) [m].
+    pub y_center_m: f64,
+    pub left: SideLine,
+    pub right: SideLine,
+    /// δ: angle between the two fitted side lines [rad].
+    pub delta_rad: f64,
+    /// Ranking score: δ plus the centre tie-break [rad].
+    pub score: f64,
+    /// Widest row in the window [m].
+    pub width_max_m: f64,
+    /// Mean x of the window's row centres [m].
+    pub x_center_m: f64,
+}
+
+/// Stage F: all windows over `zone`, best (lowest score) first.
+pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Window> {
+    let step = contour.step;
+    let k = (config.gripper.hand_width_m / step + 1e-9).floor() as usize + 1;
+    let mut out = Vec::new();
+    for run in &zone.runs {
+        if run.len() < k {
+            continue;
+        }
+        for s in run.start..=run.end - k {
+            let rows = &contour.rows[s..s + k];
+            let measured: Vec<_> = rows.iter().filter(|r| !r.bridged).collect();
+            if measured.len() < 3 {
+                continue;
+            }
+            let ys: Vec<f64> = measured.iter().map(|r| r.y).collect();
+            let ls: Vec<f64> = measured.iter().map(|r| r.left).collect();
+            let rs: Vec<f64> = measured.iter().map(|r| r.right).collect();
+            let (Some(left), Some(right)) = (SideLine::fit(&ys, &ls), SideLine::fit(&ys, &rs))
+            else {
+                continue;
+            };
+            let delta_rad = (left.angle_rad() - right.angle_rad()).abs();
+            let y_center_m = (rows[0].y + rows[k - 1].y) / 2.0;
+            let width_max_m = rows.iter().map(|r| r.width()).fold(0.0, f64::max);
+            let x_center_m = rows.iter().map(|r| (r.left + r.right) / 2.0).sum::<f64>() / k as f64;
+            out.push(Window {
+                rows: s..s + k,
+                y_center_m,
+                left,
+                right,
+                delta_rad,
+                score: delta_rad + config.search.center_weight_rad_per_m * y_center_m.abs(),
+                width_max_m,
+                x_center_m,
+            });
+        }
+    }
+    out.sort_by(|a, b| {
+        a.score
+            .total_cmp(&b.score)
+            .then(a.rows.start.cmp(&b.rows.start))
+    });
+    out
+}
+
+/// Stage G's figures for one window.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Xoz {
+    /// Mean z of the left boundary points [m].
+    pub z1_m: f64,
+    /// Mean z of the right boundary points [m].
+    pub z2_m: f64,
+    /// |Z1 − Z2| [m].
+    pub z_diff_m: f64,
+    /// Largest z of any object point in the window: its front [m].
+    pub z_front_m: f64,
+    pub left_points: usize,
+    pub right_points: usize,
+}
+
+/// Stage G: boundary depths of `window` from object-frame `points`.
+pub fn xoz(window: &Window, contour: &Contour, points: &[Point3<f64>], band: f64) -> Option<Xoz> {
+    let (mut s1, mut n1, mut s2, mut n2) = (0.0, 0usize, 0.0, 0usize);
+    let mut z_front = f64::NEG_INFINITY;
+    for p in points {
+        let Some(n) = contour.row_index(p.y) else {
+            continue;
+        };
+        if !window.rows.contains(&n) {
+            continue;
+        }
+        z_front = z_front.max(p.z);
+        let row = &contour.rows[n];
+        if p.x <= row.left + band {
+            s1 += p.z;
+            n1 += 1;
+        }
+        if p.x >= row.right - band {
+            s2 += p.z;
+            n2 += 1;
+        }
+    }
+    if n1 == 0 || n2 == 0 {
+        return None;
+    }
+    let (z1, z2) = (s1 / n1 as f64, s2 / n2 as f64);
+    Some(Xoz {
+        z1_m: z1,
+        z2_m: z2,
+        z_diff_m: (z1 - z2).abs(),
+        z_front_m: z_front,
+        left_points: n1,
+        right_points: n2,
+    })
+}
+
+/// Why a window was not taken.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "verdict", rename_all = "snake_case")]
+pub enum Verdict {
+    Accepted,
+    /// Stage G: |Z1 − Z2| ≥ Z_max.
+    XozFailed {
+        z_diff_m: f64,
+    },
+    /// No boundary point on one side.
+    NoBoundary,
+    /// The object bulges towards the sensor more than the fingers are long.
+    FingersTooShort {
+        needed_m: f64,
+    },
+    /// A finger corner would go below the table.
+    Table {
+        below_m: f64,
+    },
+    /// Points of the cloud inside the hand's swept volume.
+    Cloud {
+        points: usize,
+    },
+}
+
+/// A placed hand in the object frame.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct HandInObject {
+    /// TCP: midway between the pad centres [m].
+    pub tcp: [f64; 3],
+    /// Opening between the pads [m].
+    pub opening_m: f64,
+}
+
+/// A window with its stage-G figures, hand and verdict.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Evaluated {
+    pub window: Window,
+    pub xoz: Option<Xoz>,
+    pub hand: Option<HandInObject>,
+    pub verdict: Verdict,
+}
+
+/// What the hand may not touch.
+pub struct Obstacles<'a> {
+    pub world_from_object: &'a Isometry3<f64>,
+    /// The table in the world frame, normal up.
+    pub table: Option<&'a Plane>,
+    /// Cloud points in the object frame: the object and everything else.
+    pub points: &'a [Point3<f64>],
+}
+
+/// Stage G and the hand checks for one window.
+pub fn evaluate(
+    window: Window,
+    contour: &Contour,
+    object: &[Point3<f64>],
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+) -> Evaluated {
+    let g = &config.gripper;
+    let Some(x) = xoz(&window, contour, object, config.search.boundary_band_m) else {
+        return Evaluated {
+            window,
+            xoz: None,
+            hand: None,
+            verdict: Verdict::NoBoundary,
+        };
+    };
+    if x.z_diff_m >= config.search.z_diff_max_m {
+        let verdict = Verdict::XozFailed {
+            z_diff_m: x.z_diff_m,
+        };
+        return Evaluated {
+            window,
+            xoz: Some(x),
+            hand: None,
+            verdict,
+        };
+    }
+    let opening_m = (window.width_max_m + 2.0 * g.clearance_m).min(g.max_opening_m);
+    let silhouette = (x.z1_m + x.z2_m) / 2.0;
+    let palm = x.z_front_m + g.clearance_m;
+    let tcp_z = palm - g.finger_depth_m / 2.0;
+    let hand = HandInObject {
+        tcp: [window.x_center_m, window.y_center_m, tcp_z],
+        opening_m,
+    };
+    let tip = tcp_z - g.finger_depth_m / 2.0;
+    if tip > silhouette {
+        let verdict = Verdict::FingersTooShort {
+            needed_m: palm - silhouette,
+        };
+        return Evaluated {
+            window,
+            xoz: Some(x),
+            hand: Some(hand),
+            verdict,
+        };
+    }
+    let verdict = check_hand(&hand, obstacles, config);
+    Evaluated {
+        window,
+        xoz: Some(x),
+        hand: Some(hand),
+        verdict,
+    }
+}
+
+/// Axis-aligned box in the object frame.
+#[derive(Debug, Clone, Copy)]
+struct ObjBox {
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+}
+
+impl ObjBox {
+    fn contains(&self, p: &Point3<f64>) -> bool {
+        (0..3).all(|k| p[k] >= self.lo[k] && p[k] <= self.hi[k])
+    }
+    fn corners(&self) -> impl Iterator<Item = Point3<f64>> + '_ {
+        (0..8).map(move |i| {
+            Point3::new(
+                if i & 1 == 0 { self.lo.x } else { self.hi.x },
+                if i & 2 == 0 { self.lo.y } else { self.hi.y },
+                if i & 4 == 0 { self.lo.z } else { self.hi.z },
+            )
+        })
+    }
+}
+
+/// The two fingers and the palm, swept from the pre-grasp pose to the grasp.
+fn swept_hand(hand: &HandInObject, config: &PlannerConfig) -> [ObjBox; 3] {
+    let g = &config.gripper;
+    let [cx, cy, cz] = hand.tcp;
+    let half_w = g.hand_width_m / 2.0;
+    let z_lo = cz - g.finger_depth_m / 2.0;
+    let z_palm = cz + g.finger_depth_m / 2.0;
+    let z_hi = z_palm + g.pregrasp_distance_m;
+    let inner = hand.opening_m / 2.0;
+    let outer = inner + g.finger_thickness_m;
+    let finger = |sign: f64| {
+        let (a, b) = (cx + sign * inner, cx + sign * outer);
+        ObjBox {
+            lo: Vector3::new(a.min(b), cy - half_w, z_lo),
+            hi: Vector3::new(a.max(b), cy + half_w, z_hi),
+        }
+    };
+    let palm = ObjBox {
+        lo: Vector3::new(cx - outer, cy - half_w, z_palm),
+        hi: Vector3::new(cx + outer, cy + half_w, z_hi),
+    };
+    [finger(-1.0), finger(1.0), palm]
+}
+
+fn check_hand(hand: &HandInObject, obstacles: &Obstacles<'_>, config: &PlannerConfig) -> Verdict {
+    let boxes = swept_hand(hand, config);
+    if let Some(table) = obstacles.table {
+        let lowest = boxes
+            .iter()
+            .flat_map(|b| b.corners().collect::<Vec<_>>())
+            .map(|c| table.distance(&(obstacles.world_from_object * c)))
+            .fold(f64::INFINITY, f64::min);
+        if lowest < config.collision.table_clearance_m {
+            return Verdict::Table {
+                below_m: config.collision.table_clearance_m - lowest,
+            };
+        }
+    }
+    let inside = obstacles
+        .points
+        .iter()
+        .filter(|p| boxes.iter().any(|b| b.contains(p)))
+        .count();
+    if inside > config.collision.max_points_in_finger as usize {
+        return Verdict::Cloud { points: inside };
+    }
+    Verdict::Accepted
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::contour::contour;
+    use crate::planner::zone::graspable_zone;
+
+    /// A tapered profile: a straight section (|y| < 0.03) between two flares.
+    fn tapered_points() -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for i in 0..=200 {
+            let y = -0.1 + i as f64 * 0.001;
+            let half = if y.abs() < 0.03 {
+                0.03
+            } else {
+                0.03 + 0.3 * (y.abs() - 0.03)
+            };
+            for j in 0..=10 {
+                let x = -half + 2.0 * half * j as f64 / 10.0;
+                pts.push(Point3::new(x, y, 0.0));
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn the_most_parallel_window_wins() {
+        let pts = tapered_points();
+        let c = contour(&pts, 0.005).unwrap();
+        let cfg = PlannerConfig::default();
+        let z = graspable_zone(&c, 0.005, 0.09);
+        let w = windows(&c, &z, &cfg);
+        assert!(!w.is_empty());
+        assert!(w[0].delta_rad < 1e-9, "{}", w[0].delta_rad);
+        assert!(w[0].y_center_m.abs() < 0.011);
+        // A window in the flare has a clearly larger δ.
+        let worst = w.iter().map(|w| w.delta_rad).fold(0.0, f64::max);
+        assert!(worst > 0.3, "{worst}");
+    }
+}

@@ -1,0 +1,138 @@
+//! Stage H — where to look from next (paper §II.H, Figs. 10–11, eq. 4).
+//!
+//! Fit the main plane to the points that matter (the best window's points
+//! when there was one, else the whole object), project it into the object's
+//! XOZ plane, and compare its width `d` there with the grasp range:
+//! - `d` > range → *tangent*: look along the plane, β = α;
+//! - `d` ≤ range → *perpendicular*: look at the plane face-on, β = π/2 − α;
+//!
+//! where α is the angle between the projected plane line and Z. The sensor is
+//! rotated by β about the principal axis (Y) through the object centre
+//! (eq. 4, Rodrigues), towards the side the target direction lies on, and
+//! then set at distance R from the centre, looking at it.
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
+
+use super::config::PlannerConfig;
+use super::geom::{ransac_plane, SplitMix64};
+use super::object_frame::ObjectFrame;
+
+/// Which of the paper's two moves was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rule {
+    /// The main plane is wider than the grasp range: look along it (β = α).
+    Tangent,
+    /// The main plane fits the grasp range: look at it face-on (β = π/2 − α).
+    Perpendicular,
+}
+
+/// Why the current view gave no grasp.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Trigger {
+    /// Stage E: no row narrower than the grasp range.
+    NoGraspableRow,
+    /// Stage E: graspable rows, but no run as long as the hand is wide.
+    ZoneShorterThanHand,
+    /// Stage G: every window failed |Z1 − Z2| < Z_max.
+    XozFailed,
+}
+
+/// The next sensor pose and how it was chosen.
+#[derive(Debug, Clone)]
+pub struct NextViewPlan {
+    /// The sensor pose to move to, world frame.
+    pub world_from_sensor: Isometry3<f64>,
+    pub rule: Rule,
+    /// α: angle between the projected main plane and the object Z axis [rad].
+    pub alpha_rad: f64,
+    /// β: rotation about the principal axis, signed about +Y [rad].
+    pub beta_rad: f64,
+    /// d: the main plane's width in XOZ [m].
+    pub main_plane_width_m: f64,
+    /// Main plane inliers among the points used.
+    pub main_plane_points: usize,
+    /// R: distance from the object centre [m].
+    pub distance_m: f64,
+}
+
+/// Computes the next view from object-frame `points`. `None` when no plane
+/// can be fitted (fewer than three points).
+pub fn next_view(
+    points: &[Point3<f64>],
+    frame: &ObjectFrame,
+    world_from_sensor: &Isometry3<f64>,
+    config: &PlannerConfig,
+) -> Option<NextViewPlan> {
+    let nv = &config.next_view;
+    let mut rng = SplitMix64::new(config.isolate.ransac_seed ^ 0x4e56);
+    let (plane, _) = ransac_plane(points, nv.plane_threshold_m, 200, 2000, &mut rng)?;
+    let inliers: Vec<Vector2<f64>> = points
+        .iter()
+        .filter(|p| plane.distance(p).abs() <= nv.plane_threshold_m)
+        .map(|p| Vector2::new(p.x, p.z))
+        .collect();
+    // The plane's trace in XOZ runs perpendicular to its normal's XOZ part.
+    let n_xz = Vector2::new(plane.normal.x, plane.normal.z);
+    let (u, n_dir) = if n_xz.norm() > 0.2 {
+        let n = n_xz.normalize();
+        (Vector2::new(-n.y, n.x), n)
+    } else {
+        // The plane is nearly XOZ itself: take its points' main direction in XOZ.
+        let mean = inliers.iter().sum::<Vector2<f64>>() / inliers.len().max(1) as f64;
+        let mut c = nalgebra::Matrix2::zeros();
+        for q in &inliers {
+            let d = q - mean;
+            c += d * d.transpose();
+        }
+        let e = nalgebra::SymmetricEigen::new(c);
+        let k = if e.eigenvalues[0] >= e.eigenvalues[1] {
+            0
+        } else {
+            1
+        };
+        let u: Vector2<f64> = e.eigenvectors.column(k).into_owned().normalize();
+        (u, Vector2::new(u.y, -u.x))
+    };
+    let mut along: Vec<f64> = inliers.iter().map(|q| q.dot(&u)).collect();
+    along.sort_by(f64::total_cmp);
+    let pct = |f: f64| along[((along.len() - 1) as f64 * f).round() as usize];
+    let main_plane_width_m = pct(0.98) - pct(0.02);
+    let alpha_rad = u.y.abs().clamp(0.0, 1.0).acos();
+    let (rule, target) = if main_plane_width_m > config.gripper.max_opening_m {
+        (Rule::Tangent, u)
+    } else {
+        (Rule::Perpendicular, n_dir)
+    };
+    // Keep the sensor on its side of the object: the target direction's z ≥ 0.
+    let target = if target.y < 0.0 { -target } else { target };
+    // Rotation about +Y by θ takes Z = (0, 0, 1) to (sin θ, 0, cos θ).
+    let beta_rad = target.x.atan2(target.y);
+
+    // Eq. 4: rotate the sensor position about the principal axis through the centre.
+    let centre = Point3::from(frame.world_from_object.translation.vector);
+    let axis = Unit::new_normalize(frame.y());
+    let turn = UnitQuaternion::from_axis_angle(&axis, beta_rad);
+    let sensor = Point3::from(world_from_sensor.translation.vector);
+    let rotated = centre + turn * (sensor - centre);
+    let dir = (rotated - centre).normalize();
+    let position = centre + dir * nv.distance_m;
+    // Same turn for the orientation, then aim the optical axis (z) at the centre.
+    let orientation = turn * world_from_sensor.rotation;
+    let optical = orientation * Vector3::z();
+    let aim = UnitQuaternion::rotation_between(&optical, &(centre - position))
+        .unwrap_or_else(UnitQuaternion::identity);
+    Some(NextViewPlan {
+        world_from_sensor: Isometry3::from_parts(
+            Translation3::from(position.coords),
+            aim * orientation,
+        ),
+        rule,
+        alpha_rad,
+        beta_rad,
+        main_plane_width_m,
+        main_plane_points: inliers.len(),
+        distance_m: nv.distance_m,
+    })
+}

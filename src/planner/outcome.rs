@@ -1,0 +1,172 @@
+//! What the planner answers: the outcome, its reason, and diagnostics. This
+//! is the JSON model that `graspd plan --json` prints (and that the service
+//! will return). Every pose is in the **world** frame; positions in metres,
+//! orientations as quaternions `[x, y, z, w]`.
+
+use nalgebra::{Isometry3, UnitQuaternion};
+use serde::Serialize;
+
+use super::next_view::{Rule, Trigger};
+
+/// A pose in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Pose {
+    /// [m], world frame.
+    pub position: [f64; 3],
+    /// Unit quaternion `[x, y, z, w]`, world frame.
+    pub orientation: [f64; 4],
+}
+
+impl From<&Isometry3<f64>> for Pose {
+    fn from(iso: &Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        let q = iso.rotation.quaternion();
+        Self {
+            position: [t.x, t.y, t.z],
+            orientation: [q.i, q.j, q.k, q.w],
+        }
+    }
+}
+
+impl Pose {
+    pub fn to_isometry(&self) -> Isometry3<f64> {
+        let [x, y, z, w] = self.orientation;
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(self.position[0], self.position[1], self.position[2]),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+        )
+    }
+}
+
+/// A grasp for a two-finger gripper.
+///
+/// The orientation's rotation matrix columns are the hand axes, in the world frame:
+/// - column 0 (x): the **closing** axis, along which the pads move (object X);
+/// - column 1 (y): the **finger-width** axis, across the pads (object −Y, the
+///   principal axis);
+/// - column 2 (z): the **approach** axis, from the palm towards the object
+///   (object −Z: from the sensor's side), as a UR `tool0` z axis.
+///
+/// `position` is the TCP: midway between the two pad centres.
+#[derive(Debug, Clone, Serialize)]
+pub struct Grasp {
+    /// TCP position [m], world frame.
+    pub position: [f64; 3],
+    /// Hand orientation `[x, y, z, w]`, world frame (columns as above).
+    pub orientation: [f64; 4],
+    /// Open the pads this far before closing [m].
+    pub opening_m: f64,
+    /// The object's widest row under the pads [m].
+    pub object_width_m: f64,
+    /// δ: angle between the two fitted side lines on XOY [rad].
+    pub delta_rad: f64,
+    /// |Z1 − Z2|: depth difference of the two sides on XOZ [m].
+    pub z_diff_m: f64,
+    /// Ranking score (δ plus the centre tie-break) [rad].
+    pub score: f64,
+    /// The same orientation, `pregrasp_distance_m` back along the approach axis.
+    pub pre_grasp: Pose,
+    /// The window along the object's Y axis, object frame [m].
+    pub window_y_m: [f64; 2],
+}
+
+/// The next sensor pose to look from.
+#[derive(Debug, Clone, Serialize)]
+pub struct NextView {
+    /// [m], world frame.
+    pub sensor_position: [f64; 3],
+    /// `world_from_sensor` rotation `[x, y, z, w]`; sensor z (optical axis)
+    /// points at the object centre.
+    pub sensor_orientation: [f64; 4],
+    pub rule: Rule,
+    pub trigger: Trigger,
+    /// α [rad].
+    pub alpha_rad: f64,
+    /// β, signed about the object's +Y axis [rad].
+    pub beta_rad: f64,
+    /// d: the main plane's width in XOZ [m].
+    pub main_plane_width_m: f64,
+    /// R [m].
+    pub distance_m: f64,
+}
+
+/// The kind of answer.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
+pub enum Outcome {
+    Grasp {
+        grasp: Grasp,
+        /// Other accepted grasps, best first.
+        alternatives: Vec<Grasp>,
+    },
+    NextView {
+        next_view: NextView,
+    },
+    NoObject,
+    NoGrasp,
+}
+
+impl Outcome {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Grasp { .. } => "grasp",
+            Self::NextView { .. } => "next_view",
+            Self::NoObject => "no_object",
+            Self::NoGrasp => "no_grasp",
+        }
+    }
+}
+
+/// The object frame, for the caller's information.
+#[derive(Debug, Clone, Serialize)]
+pub struct ObjectInfo {
+    /// `world_from_object`: origin at the centroid, Y the principal axis.
+    pub world_from_object: Pose,
+    /// Extent along the object's X, Y, Z [m].
+    pub extent_m: [f64; 3],
+    /// True when the view ran along the principal axis and the second axis was used.
+    pub used_second_axis: bool,
+    /// "table" or "segmented".
+    pub segmentation: super::isolate::Segmentation,
+    /// Table plane in the world frame as `[nx, ny, nz, d]` with n·p = d, n up.
+    pub table_plane: Option<[f64; 4]>,
+}
+
+/// Point counts and stage timings.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Diagnostics {
+    pub points_input: usize,
+    pub points_finite_in_range: usize,
+    pub points_table: usize,
+    pub points_above_table: usize,
+    pub voxels: usize,
+    pub clusters: usize,
+    pub points_object: usize,
+    pub planes_tried: usize,
+    pub contour_rows: usize,
+    pub graspable_rows: usize,
+    pub windows: usize,
+    pub windows_xoz_failed: usize,
+    pub windows_colliding: usize,
+    pub isolate_ms: f64,
+    pub to_world_ms: f64,
+    pub object_frame_ms: f64,
+    pub contour_ms: f64,
+    pub zone_ms: f64,
+    pub balance_ms: f64,
+    pub next_view_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The planner's answer.
+#[derive(Debug, Clone, Serialize)]
+pub struct Plan {
+    #[serde(flatten)]
+    pub outcome: Outcome,
+    /// Why this outcome, in words.
+    pub reason: String,
+    /// The frame every pose is in.
+    pub frame: &'static str,
+    pub object: Option<ObjectInfo>,
+    pub diagnostics: Diagnostics,
+}
