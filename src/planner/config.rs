@@ -111,6 +111,10 @@ pub struct IsolateConfig {
     pub min_object_extent_m: f64,
     /// Highest point above the table still taken as part of an object [m].
     pub max_object_height_m: f64,
+    /// Reach: the farthest an object's centroid may be from the sensor [m].
+    /// An eye-in-hand camera looks at what the arm can reach; anything
+    /// farther is background (a desk across the room).
+    pub max_object_distance_m: f64,
     /// Largest gap between a cluster's lowest point and the table [m]:
     /// objects stand on the table.
     pub support_gap_m: f64,
@@ -132,6 +136,7 @@ impl Default for IsolateConfig {
             max_object_extent_m: 0.40,
             min_object_extent_m: 0.02,
             max_object_height_m: 0.50,
+            max_object_distance_m: 1.5,
             support_gap_m: 0.03,
         }
     }
@@ -345,6 +350,11 @@ impl PlannerConfig {
         positive("isolate.max_object_extent_m", i.max_object_extent_m, 10.0)?;
         non_negative("isolate.min_object_extent_m", i.min_object_extent_m, 10.0)?;
         positive("isolate.max_object_height_m", i.max_object_height_m, 10.0)?;
+        positive(
+            "isolate.max_object_distance_m",
+            i.max_object_distance_m,
+            100.0,
+        )?;
         non_negative("isolate.support_gap_m", i.support_gap_m, 1.0)?;
         if i.cluster_tolerance_m < i.voxel_size_m {
             return Err(ConfigError::OutOfRange {

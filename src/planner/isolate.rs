@@ -171,6 +171,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
             let candidates: Vec<&Vec<usize>> = clusters
                 .iter()
                 .filter(|c| is_object_sized(c, &voxels, cfg))
+                .filter(|c| within_reach(c, &voxels, &origin, cfg))
                 .filter(|c| {
                     let lowest = c
                         .iter()
@@ -201,7 +202,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         if cfg.mode == CloudMode::Scene {
             return Err(NoObject {
                 reason: format!(
-                    "no table plane with an object standing on it (tried {} planes)",
+                    "no table plane with an object standing on it within reach (tried {} planes)",
                     counts.planes_tried
                 ),
                 counts,
@@ -212,7 +213,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         if extent > cfg.max_object_extent_m {
             return Err(NoObject {
                 reason: format!(
-                    "no table plane with an object standing on it (tried {} planes), and the \
+                    "no table plane with an object standing on it within reach (tried {} planes), and the \
                      cloud spans {extent:.2} m, more than isolate.max_object_extent_m = {} m, \
                      so it is not one segmented object",
                     counts.planes_tried, cfg.max_object_extent_m
@@ -314,6 +315,23 @@ fn extents_of(points: &[Point3<f64>]) -> [f64; 3] {
 
 fn extent_of(points: &[Point3<f64>]) -> f64 {
     extents_of(points).iter().copied().fold(0.0, f64::max)
+}
+
+fn within_reach(
+    cluster: &[usize],
+    voxels: &[(Point3<f64>, u64)],
+    origin: &Point3<f64>,
+    cfg: &IsolateConfig,
+) -> bool {
+    let n = cluster.len() as f64;
+    let centroid = Point3::from(
+        cluster
+            .iter()
+            .map(|&i| voxels[i].0.coords)
+            .sum::<Vector3<f64>>()
+            / n,
+    );
+    (centroid - origin).norm() <= cfg.max_object_distance_m
 }
 
 fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &IsolateConfig) -> bool {

@@ -130,18 +130,17 @@ fn plan_inner(
         && sensor_inside(&isolated.object, &cloud.sensor_origin())
     {
         // A segmented object stored around its own origin (no real viewpoint):
-        // look at it from 1 m along the cloud frame's −z, as a camera would.
-        let n = isolated.object.len() as f64;
-        let centroid = Point3::from(
-            isolated
-                .object
-                .iter()
-                .map(|p| p.coords)
-                .sum::<Vector3<f64>>()
-                / n,
-        );
-        sensor_world = world_from_cloud * (centroid - Vector3::z());
-        view_pose.translation.vector = sensor_world.coords;
+        // look at it from 1 m away along its least principal axis — from the
+        // side, as a camera on a table-top object would — on the cloud frame's
+        // −z side.
+        if let Some(pc) = geom::principal(&isolated.object) {
+            let mut dir = pc.axes[2];
+            if dir.z > 0.0 {
+                dir = -dir;
+            }
+            sensor_world = world_from_cloud * (pc.centroid + dir);
+            view_pose.translation.vector = sensor_world.coords;
+        }
     }
     d.to_world_ms = ms(t);
 
@@ -307,7 +306,13 @@ fn plan_inner(
                                 "XOZ check failed on {} of {} windows (best |Z1 − Z2| = {:.4} m ≥ Z_max {:.4} m)",
                                 d.windows_xoz_failed,
                                 evaluated.len(),
-                                evaluated.iter().filter_map(|e| e.xoz.map(|x| x.z_diff_m)).fold(f64::INFINITY, f64::min),
+                                evaluated
+                                    .iter()
+                                    .filter_map(|e| match e.verdict {
+                                        Verdict::XozFailed { z_diff_m } => Some(z_diff_m),
+                                        _ => None,
+                                    })
+                                    .fold(f64::INFINITY, f64::min),
                                 config.search.z_diff_max_m
                             ),
                         };

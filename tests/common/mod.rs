@@ -19,7 +19,10 @@ pub fn data_file(rel: &str) -> Option<PathBuf> {
         return Some(p);
     }
     if std::env::var("GRASPD_REQUIRE_DATA").as_deref() == Ok("1") {
-        panic!("GRASPD_REQUIRE_DATA=1 but {} is missing (set GRASPD_DATA)", p.display());
+        panic!(
+            "GRASPD_REQUIRE_DATA=1 but {} is missing (set GRASPD_DATA)",
+            p.display()
+        );
     }
     eprintln!("skipping: {} not found (set GRASPD_DATA)", p.display());
     None
@@ -27,7 +30,9 @@ pub fn data_file(rel: &str) -> Option<PathBuf> {
 
 /// Every cloud in `clouds/`, with the same rule as [`data_file`].
 pub fn all_clouds() -> Vec<PathBuf> {
-    let Some(dir) = data_file("clouds") else { return Vec::new() };
+    let Some(dir) = data_file("clouds") else {
+        return Vec::new();
+    };
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .expect("clouds/ is readable")
         .filter_map(|e| e.ok().map(|e| e.path()))
