@@ -48,7 +48,8 @@ impl Shape {
     ///   tapering to a neck r 0.014 m, 0.24 m tall;
     /// - `cup`: an Ikea-style cup, r 0.036 m at the foot to 0.042 m at the rim,
     ///   0.10 m tall, with a 0.03 m handle;
-    /// - `box`: an oatmeal box, 0.07 × 0.14 × 0.20 m (narrow face towards −x);
+    /// - `box`: an oatmeal box, 0.07 × 0.14 × 0.20 m; at yaw 0 its 0.14 m face
+    ///   looks towards −x, wider than the default grasp range (a two-view case);
     /// - `can`: a cylinder r 0.033 m, 0.12 m tall;
     /// - `spray`: a spray bottle, body r 0.04 m to 0.15 m, then a 0.02 m neck
     ///   and a 0.03 m trigger head, 0.24 m tall.
