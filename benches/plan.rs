@@ -1,1 +1,128 @@
-fn main() {}
+//! Planner benchmarks: `plan()` as a whole and each stage, on real clouds
+//! (the PCL mug, OSD learn0) and a synthetic VGA scene. Fixed, seeded inputs;
+//! single-threaded. Run: `cargo bench --bench plan`.
+
+use std::path::PathBuf;
+
+use divan::{black_box, Bencher};
+use graspd::cloud::{read_cloud, PointCloud};
+use graspd::planner::{self, balance, contour, isolate, next_view, object_frame, zone, PlannerConfig};
+use graspd::sim::{tabletop_view, Camera, Shape};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+fn main() {
+    divan::main();
+}
+
+const INPUTS: &[&str] = &["mug", "learn0", "synthetic_bottle"];
+
+fn data_dir() -> PathBuf {
+    std::env::var_os("GRASPD_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
+}
+
+/// The input cloud and its `world_from_sensor`. Real clouds fall back to the
+/// synthetic scene when the shared data is absent, so the bench always builds and runs.
+fn input(name: &str) -> (PointCloud, Isometry3<f64>) {
+    let file = match name {
+        "mug" => Some("clouds/table_scene_mug_stereo_textured.pcd"),
+        "learn0" => Some("clouds/learn0.pcd"),
+        _ => None,
+    };
+    if let Some(cloud) = file.and_then(|f| read_cloud(&data_dir().join(f)).ok()) {
+        let pose = cloud.cloud_from_sensor;
+        return (cloud, pose);
+    }
+    let v = tabletop_view(Shape::builtin("bottle").unwrap(), 0.3, 0.7, 0.5, 0.0, &Camera::kinect());
+    (v.cloud, v.world_from_sensor)
+}
+
+/// Everything up to the object frame, for the later stages' benches.
+struct Staged {
+    object: Vec<Point3<f64>>,
+    frame: object_frame::ObjectFrame,
+    sensor: Isometry3<f64>,
+    contour: contour::Contour,
+    zone: zone::Zone,
+}
+
+fn staged(name: &str, config: &PlannerConfig) -> Staged {
+    let (cloud, world_from_sensor) = input(name);
+    let iso = isolate::isolate(&cloud, config).expect("benchmark clouds have an object");
+    let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
+    let world: Vec<Point3<f64>> = iso.object.iter().map(|p| world_from_cloud * p).collect();
+    let up = iso.table.map_or(Vector3::z(), |t| (world_from_cloud.rotation * t.plane.normal).into_inner());
+    let sensor_at = Point3::from(world_from_sensor.translation.vector);
+    let frame = object_frame::object_frame(&world, &sensor_at, &up).unwrap();
+    let inv = frame.world_from_object.inverse();
+    let object: Vec<Point3<f64>> = world.iter().map(|p| inv * p).collect();
+    let contour = contour::contour(&object, config.search.row_step_m).unwrap();
+    let g = &config.gripper;
+    let zone = zone::graspable_zone(&contour, config.search.min_width_m, g.max_opening_m - 2.0 * g.clearance_m);
+    Staged { object, frame, sensor: world_from_sensor, contour, zone }
+}
+
+#[divan::bench(args = INPUTS)]
+fn plan_total(bencher: Bencher, name: &str) {
+    let (cloud, pose) = input(name);
+    let config = PlannerConfig::default();
+    bencher.bench(|| planner::plan(black_box(&cloud), &pose, &config));
+}
+
+#[divan::bench(args = INPUTS)]
+fn a_isolate(bencher: Bencher, name: &str) {
+    let (cloud, _) = input(name);
+    let config = PlannerConfig::default();
+    bencher.bench(|| isolate::isolate(black_box(&cloud), &config).map(|i| i.object.len()));
+}
+
+#[divan::bench(args = INPUTS)]
+fn c_object_frame(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let s = staged(name, &config);
+    let world: Vec<Point3<f64>> = s.object.iter().map(|p| s.frame.world_from_object * p).collect();
+    let sensor = Point3::from(s.sensor.translation.vector);
+    bencher.bench(|| object_frame::object_frame(black_box(&world), &sensor, &Vector3::z()));
+}
+
+#[divan::bench(args = INPUTS)]
+fn d_contour(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let s = staged(name, &config);
+    bencher.bench(|| contour::contour(black_box(&s.object), config.search.row_step_m));
+}
+
+#[divan::bench(args = INPUTS)]
+fn e_zone(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let s = staged(name, &config);
+    bencher.bench(|| zone::graspable_zone(black_box(&s.contour), 0.005, 0.09));
+}
+
+#[divan::bench(args = INPUTS)]
+fn f_windows(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let s = staged(name, &config);
+    bencher.bench(|| balance::windows(black_box(&s.contour), &s.zone, &config));
+}
+
+#[divan::bench(args = INPUTS)]
+fn g_xoz(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let s = staged(name, &config);
+    let w = balance::windows(&s.contour, &s.zone, &config);
+    bencher.bench(|| {
+        w.iter()
+            .take(6)
+            .filter_map(|w| balance::xoz(w, &s.contour, black_box(&s.object), config.search.boundary_band_m))
+            .count()
+    });
+}
+
+#[divan::bench(args = INPUTS)]
+fn h_next_view(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let s = staged(name, &config);
+    bencher.bench(|| next_view::next_view(black_box(&s.object), &s.frame, &s.sensor, &config));
+}
