@@ -6,7 +6,9 @@ use std::path::PathBuf;
 
 use divan::{black_box, Bencher};
 use graspd::cloud::{read_cloud, PointCloud};
-use graspd::planner::{self, balance, contour, isolate, next_view, object_frame, zone, PlannerConfig};
+use graspd::planner::{
+    self, balance, contour, isolate, next_view, object_frame, zone, PlannerConfig,
+};
 use graspd::sim::{tabletop_view, Camera, Shape};
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -34,7 +36,14 @@ fn input(name: &str) -> (PointCloud, Isometry3<f64>) {
         let pose = cloud.cloud_from_sensor;
         return (cloud, pose);
     }
-    let v = tabletop_view(Shape::builtin("bottle").unwrap(), 0.3, 0.7, 0.5, 0.0, &Camera::kinect());
+    let v = tabletop_view(
+        Shape::builtin("bottle").unwrap(),
+        0.3,
+        0.7,
+        0.5,
+        0.0,
+        &Camera::kinect(),
+    );
     (v.cloud, v.world_from_sensor)
 }
 
@@ -52,15 +61,27 @@ fn staged(name: &str, config: &PlannerConfig) -> Staged {
     let iso = isolate::isolate(&cloud, config).expect("benchmark clouds have an object");
     let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
     let world: Vec<Point3<f64>> = iso.object.iter().map(|p| world_from_cloud * p).collect();
-    let up = iso.table.map_or(Vector3::z(), |t| (world_from_cloud.rotation * t.plane.normal).into_inner());
+    let up = iso.table.map_or(Vector3::z(), |t| {
+        (world_from_cloud.rotation * t.plane.normal).into_inner()
+    });
     let sensor_at = Point3::from(world_from_sensor.translation.vector);
     let frame = object_frame::object_frame(&world, &sensor_at, &up).unwrap();
     let inv = frame.world_from_object.inverse();
     let object: Vec<Point3<f64>> = world.iter().map(|p| inv * p).collect();
     let contour = contour::contour(&object, config.search.row_step_m).unwrap();
     let g = &config.gripper;
-    let zone = zone::graspable_zone(&contour, config.search.min_width_m, g.max_opening_m - 2.0 * g.clearance_m);
-    Staged { object, frame, sensor: world_from_sensor, contour, zone }
+    let zone = zone::graspable_zone(
+        &contour,
+        config.search.min_width_m,
+        g.max_opening_m - 2.0 * g.clearance_m,
+    );
+    Staged {
+        object,
+        frame,
+        sensor: world_from_sensor,
+        contour,
+        zone,
+    }
 }
 
 #[divan::bench(args = INPUTS)]
@@ -81,7 +102,11 @@ fn a_isolate(bencher: Bencher, name: &str) {
 fn c_object_frame(bencher: Bencher, name: &str) {
     let config = PlannerConfig::default();
     let s = staged(name, &config);
-    let world: Vec<Point3<f64>> = s.object.iter().map(|p| s.frame.world_from_object * p).collect();
+    let world: Vec<Point3<f64>> = s
+        .object
+        .iter()
+        .map(|p| s.frame.world_from_object * p)
+        .collect();
     let sensor = Point3::from(s.sensor.translation.vector);
     bencher.bench(|| object_frame::object_frame(black_box(&world), &sensor, &Vector3::z()));
 }
@@ -115,7 +140,14 @@ fn g_xoz(bencher: Bencher, name: &str) {
     bencher.bench(|| {
         w.iter()
             .take(6)
-            .filter_map(|w| balance::xoz(w, &s.contour, black_box(&s.object), config.search.boundary_band_m))
+            .filter_map(|w| {
+                balance::xoz(
+                    w,
+                    &s.contour,
+                    black_box(&s.object),
+                    config.search.boundary_band_m,
+                )
+            })
             .count()
     });
 }

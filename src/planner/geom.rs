@@ -124,6 +124,50 @@ impl Plane {
         }
     }
 
+    /// Least-squares plane through the points of `points` within `threshold`
+    /// of `self`, in one pass without collecting them (moments about a
+    /// reference point keep the sums well conditioned). Returns the refit
+    /// plane (unchanged if fewer than three inliers) and the inlier count.
+    pub fn refit(&self, points: &[Point3<f64>], threshold: f64) -> (Self, usize) {
+        let Some(origin) = points.first() else {
+            return (*self, 0);
+        };
+        let mut n = 0usize;
+        let mut sum = Vector3::zeros();
+        let mut outer = Matrix3::zeros();
+        for p in points {
+            if self.distance(p).abs() <= threshold {
+                let d = p - origin;
+                n += 1;
+                sum += d;
+                outer += d * d.transpose();
+            }
+        }
+        if n < 3 {
+            return (*self, n);
+        }
+        let mean = sum / n as f64;
+        let cov = outer / n as f64 - mean * mean.transpose();
+        let eig = SymmetricEigen::new(cov);
+        let k = eig.eigenvalues.imin();
+        let normal = Unit::new_normalize(eig.eigenvectors.column(k).into_owned());
+        let centroid = origin + mean;
+        let plane = Self {
+            normal,
+            offset: normal.dot(&centroid.coords),
+        };
+        // Keep the orientation of the hypothesis.
+        let plane = if plane.normal.dot(&self.normal) < 0.0 {
+            Self {
+                normal: -plane.normal,
+                offset: -plane.offset,
+            }
+        } else {
+            plane
+        };
+        (plane, n)
+    }
+
     /// Least-squares plane (smallest principal axis).
     pub fn fit(points: &[Point3<f64>]) -> Option<Self> {
         let pc = principal(points)?;
@@ -173,19 +217,10 @@ pub fn ransac_plane(
             best = Some((plane, score));
         }
     }
-    let (plane, _) = best?;
-    // Refine twice: least squares on the inliers, then re-collect.
-    let mut plane = plane;
+    let (mut plane, _) = best?;
+    // Refine twice by least squares on the inliers, then count them.
     for _ in 0..2 {
-        let inliers: Vec<Point3<f64>> = points
-            .iter()
-            .filter(|p| plane.distance(p).abs() <= threshold)
-            .copied()
-            .collect();
-        match Plane::fit(&inliers) {
-            Some(p) => plane = p,
-            None => break,
-        }
+        plane = plane.refit(points, threshold).0;
     }
     let count = points
         .iter()

@@ -138,11 +138,12 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
 
     if !segmented_only {
         let mut rng = SplitMix64::new(cfg.ransac_seed);
-        let mut remaining = points.clone();
+        // Points not yet explained by a rejected plane; the first try uses all.
+        let mut remaining: Option<Vec<Point3<f64>>> = None;
         for _ in 0..cfg.max_planes {
             counts.planes_tried += 1;
             let Some((plane, _)) = ransac_plane(
-                &remaining,
+                remaining.as_deref().unwrap_or(&points),
                 cfg.ransac_threshold_m,
                 cfg.ransac_iterations,
                 cfg.ransac_sample_points as usize,
@@ -151,21 +152,19 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 break;
             };
             let plane = plane.facing(&origin);
-            let inliers = points
-                .iter()
-                .filter(|p| plane.distance(p).abs() <= cfg.ransac_threshold_m)
-                .count();
+            let mut inliers = 0;
+            let mut above: Vec<Point3<f64>> = Vec::new();
+            for p in &points {
+                let d = plane.distance(p);
+                if d.abs() <= cfg.ransac_threshold_m {
+                    inliers += 1;
+                } else if d > 0.0 && d <= cfg.max_object_height_m {
+                    above.push(*p);
+                }
+            }
             if inliers < cfg.min_table_points as usize {
                 break;
             }
-            let above: Vec<Point3<f64>> = points
-                .iter()
-                .filter(|p| {
-                    let d = plane.distance(p);
-                    d > cfg.ransac_threshold_m && d <= cfg.max_object_height_m
-                })
-                .copied()
-                .collect();
             let voxels = voxel_grid(&above, cfg.voxel_size_m);
             let clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
             let candidates: Vec<&Vec<usize>> = clusters
@@ -194,10 +193,17 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                     cfg.voxel_size_m,
                 ));
             }
-            remaining.retain(|p| plane.distance(p).abs() > cfg.ransac_threshold_m);
-            if remaining.len() < cfg.min_table_points as usize {
+            let rest: Vec<Point3<f64>> = remaining
+                .as_deref()
+                .unwrap_or(&points)
+                .iter()
+                .filter(|p| plane.distance(p).abs() > cfg.ransac_threshold_m)
+                .copied()
+                .collect();
+            if rest.len() < cfg.min_table_points as usize {
                 break;
             }
+            remaining = Some(rest);
         }
         if cfg.mode == CloudMode::Scene {
             return Err(NoObject {
@@ -402,56 +408,96 @@ pub fn voxel_grid(points: &[Point3<f64>], size: f64) -> Vec<(Point3<f64>, u64)> 
 }
 
 /// Euclidean clustering: connected components of points closer than
-/// `tolerance`, found through a hash grid of `tolerance`-sized cells.
-/// Clusters are returned largest first.
+/// `tolerance`. Clusters are returned largest first.
+///
+/// Points are binned in cells of `tolerance / 2`, whose diagonal (0.87 ×
+/// tolerance) is under the tolerance: all points of a cell are connected
+/// without a check. Two cells up to two apart are joined when any pair of
+/// their points is within the tolerance, and the pair search is skipped when
+/// they already are in one cluster — so a dense object costs about one
+/// lookup per neighbouring cell, not one distance per neighbouring point.
 pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<Vec<usize>> {
-    let cell = |p: &Point3<f64>| {
+    let cell_size = tolerance / 2.0;
+    let cell_of = |p: &Point3<f64>| {
         [
-            (p.x / tolerance).floor() as i64,
-            (p.y / tolerance).floor() as i64,
-            (p.z / tolerance).floor() as i64,
+            (p.x / cell_size).floor() as i64,
+            (p.y / cell_size).floor() as i64,
+            (p.z / cell_size).floor() as i64,
         ]
     };
-    let mut grid: FxHashMap<[i64; 3], Vec<usize>> = FxHashMap::default();
-    for (i, (p, _)) in points.iter().enumerate() {
-        grid.entry(cell(p)).or_default().push(i);
+    let pack = |c: [i64; 3]| {
+        let k = |v: i64| (v + (1 << 20)) as u64 & 0x1F_FFFF;
+        (k(c[0]) << 42) | (k(c[1]) << 21) | k(c[2])
+    };
+    // Cells in CSR form: `members[starts[c]..starts[c + 1]]` are cell c's points.
+    let mut keyed: Vec<(u64, u32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, (p, _))| (pack(cell_of(p)), i as u32))
+        .collect();
+    keyed.sort_unstable();
+    let mut cell_index: FxHashMap<u64, u32> = FxHashMap::default();
+    let mut cell_coords: Vec<[i64; 3]> = Vec::new();
+    let mut starts: Vec<u32> = Vec::new();
+    for (k, &(key, i)) in keyed.iter().enumerate() {
+        if k == 0 || keyed[k - 1].0 != key {
+            cell_index.insert(key, cell_coords.len() as u32);
+            cell_coords.push(cell_of(&points[i as usize].0));
+            starts.push(k as u32);
+        }
     }
-    let mut parent: Vec<usize> = (0..points.len()).collect();
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
+    starts.push(keyed.len() as u32);
+    let members = |c: usize| {
+        keyed[starts[c] as usize..starts[c + 1] as usize]
+            .iter()
+            .map(|&(_, i)| i as usize)
+    };
+
+    let mut parent: Vec<u32> = (0..cell_coords.len() as u32).collect();
+    fn find(parent: &mut [u32], mut i: u32) -> u32 {
+        while parent[i as usize] != i {
+            parent[i as usize] = parent[parent[i as usize] as usize];
+            i = parent[i as usize];
         }
         i
     }
     let tol2 = tolerance * tolerance;
-    for (i, (p, _)) in points.iter().enumerate() {
-        let c = cell(p);
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(members) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+    for c in 0..cell_coords.len() {
+        let [x, y, z] = cell_coords[c];
+        for dx in -2..=2i64 {
+            for dy in -2..=2i64 {
+                for dz in -2..=2i64 {
+                    // Half of the stencil: each pair of cells once.
+                    if (dx, dy, dz) <= (0, 0, 0) {
+                        continue;
+                    }
+                    let Some(&o) = cell_index.get(&pack([x + dx, y + dy, z + dz])) else {
                         continue;
                     };
-                    for &j in members {
-                        if j <= i || (points[j].0 - p).norm_squared() > tol2 {
-                            continue;
-                        }
-                        let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                        if a != b {
-                            parent[a.max(b)] = a.min(b);
-                        }
+                    let (a, b) = (find(&mut parent, c as u32), find(&mut parent, o));
+                    if a == b {
+                        continue;
+                    }
+                    let close = members(c).any(|i| {
+                        members(o as usize)
+                            .any(|j| (points[i].0 - points[j].0).norm_squared() <= tol2)
+                    });
+                    if close {
+                        parent[a.max(b) as usize] = a.min(b);
                     }
                 }
             }
         }
     }
-    let mut by_root: FxHashMap<usize, Vec<usize>> = FxHashMap::default();
-    for i in 0..points.len() {
-        let r = find(&mut parent, i);
-        by_root.entry(r).or_default().push(i);
+    let mut by_root: FxHashMap<u32, Vec<usize>> = FxHashMap::default();
+    for c in 0..cell_coords.len() {
+        let r = find(&mut parent, c as u32);
+        by_root.entry(r).or_default().extend(members(c));
     }
     let mut clusters: Vec<Vec<usize>> = by_root.into_values().collect();
+    for c in &mut clusters {
+        c.sort_unstable();
+    }
     clusters.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
     clusters
 }
