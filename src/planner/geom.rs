@@ -182,8 +182,8 @@ impl Plane {
 /// RANSAC for the plane with the most points within `threshold` of it.
 ///
 /// Hypotheses are scored on at most `sample` points drawn from `points`; the
-/// winner is refined by least squares on its inliers among all `points`.
-/// Returns the plane and its inlier count over `points`.
+/// winner is refined by least squares on its inliers among those. Returns the
+/// plane and its inlier count over the sample.
 pub fn ransac_plane(
     points: &[Point3<f64>],
     threshold: f64,

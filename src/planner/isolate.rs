@@ -111,42 +111,75 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         input: cloud.points.len(),
         ..Default::default()
     };
+    let (lo, hi) = (config.sensor.min_range_m, config.sensor.max_range_m);
+
+    // One pass: the finite points in range (as indices, so that the big
+    // cloud is never copied) and the bounding box of all finite points.
+    let (lo2, hi2) = (lo * lo, hi * hi);
+    let o = [origin.x as f32, origin.y as f32, origin.z as f32];
+    let mut valid: Vec<u32> = Vec::with_capacity(cloud.points.len());
+    let mut bb_lo = [f32::INFINITY; 3];
+    let mut bb_hi = [f32::NEG_INFINITY; 3];
+    for (i, p) in cloud.points.iter().enumerate() {
+        if !is_finite(p) || p.iter().any(|c| c.abs() > MAX_COORD_M as f32) {
+            continue;
+        }
+        for k in 0..3 {
+            bb_lo[k] = bb_lo[k].min(p[k]);
+            bb_hi[k] = bb_hi[k].max(p[k]);
+        }
+        let r2 = ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2) + (p[2] - o[2]).powi(2)) as f64;
+        if (lo2..=hi2).contains(&r2) {
+            valid.push(i as u32);
+        }
+    }
     // A cloud that surrounds its own sensor origin cannot be a view from it: it
     // is an object stored in its own frame (krylon.pcd), so take it as segmented.
-    let segmented_only = cfg.mode == CloudMode::Segmented
-        || (cfg.mode == CloudMode::Auto && surrounds(&cloud.points, &origin));
-    let (lo, hi) = (config.sensor.min_range_m, config.sensor.max_range_m);
-    let points: Vec<Point3<f64>> = cloud
-        .points
-        .iter()
-        .filter(|p| is_finite(p))
-        .map(to_point)
-        .filter(|p| p.coords.amax() <= MAX_COORD_M)
-        .filter(|p| segmented_only || (lo..=hi).contains(&(p - origin).norm()))
-        .collect();
-    counts.finite_in_range = points.len();
-    if points.len() < cfg.min_cluster_points as usize {
+    let surrounds = (0..3).all(|k| bb_lo[k] <= o[k] && o[k] <= bb_hi[k]);
+    let segmented_only =
+        cfg.mode == CloudMode::Segmented || (cfg.mode == CloudMode::Auto && surrounds);
+    if segmented_only {
+        // No range limits for a segmented object.
+        valid = (0..cloud.points.len() as u32)
+            .filter(|&i| {
+                let p = &cloud.points[i as usize];
+                is_finite(p) && p.iter().all(|c| c.abs() <= MAX_COORD_M as f32)
+            })
+            .collect();
+    }
+    counts.finite_in_range = valid.len();
+    if valid.len() < cfg.min_cluster_points as usize {
         return Err(NoObject {
             reason: format!(
                 "only {} finite points within the sensor range {lo}–{hi} m (need {})",
-                points.len(),
+                valid.len(),
                 cfg.min_cluster_points
             ),
             counts,
         });
     }
+    let at = |i: &u32| to_point(&cloud.points[*i as usize]);
 
     if !segmented_only {
         let mut rng = SplitMix64::new(cfg.ransac_seed);
         // Points not yet explained by a rejected plane; the first try uses all.
-        let mut remaining: Option<Vec<Point3<f64>>> = None;
+        let mut remaining: Option<Vec<u32>> = None;
         for _ in 0..cfg.max_planes {
             counts.planes_tried += 1;
+            let pool = remaining.as_deref().unwrap_or(&valid);
+            // RANSAC and its least-squares refinement run on a random sample;
+            // the full cloud is classified once, below.
+            let n = pool.len().min(cfg.ransac_sample_points as usize);
+            let sample: Vec<Point3<f64>> = if n == pool.len() {
+                pool.iter().map(at).collect()
+            } else {
+                (0..n).map(|_| at(&pool[rng.below(pool.len())])).collect()
+            };
             let Some((plane, _)) = ransac_plane(
-                remaining.as_deref().unwrap_or(&points),
+                &sample,
                 cfg.ransac_threshold_m,
                 cfg.ransac_iterations,
-                cfg.ransac_sample_points as usize,
+                usize::MAX,
                 &mut rng,
             ) else {
                 break;
@@ -154,12 +187,13 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
             let plane = plane.facing(&origin);
             let mut inliers = 0;
             let mut above: Vec<Point3<f64>> = Vec::new();
-            for p in &points {
-                let d = plane.distance(p);
+            for i in &valid {
+                let p = at(i);
+                let d = plane.distance(&p);
                 if d.abs() <= cfg.ransac_threshold_m {
                     inliers += 1;
                 } else if d > 0.0 && d <= cfg.max_object_height_m {
-                    above.push(*p);
+                    above.push(p);
                 }
             }
             if inliers < cfg.min_table_points as usize {
@@ -179,7 +213,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                     lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
                 })
                 .collect();
-            if let Some(target) = select(&candidates, &voxels, &origin, &axis, cfg, config) {
+            if let Some(target) = select(&candidates, &voxels, &origin, &axis, config) {
                 counts.table_inliers = inliers;
                 counts.above_table = above.len();
                 counts.voxels = voxels.len();
@@ -193,11 +227,9 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                     cfg.voxel_size_m,
                 ));
             }
-            let rest: Vec<Point3<f64>> = remaining
-                .as_deref()
-                .unwrap_or(&points)
+            let rest: Vec<u32> = pool
                 .iter()
-                .filter(|p| plane.distance(p).abs() > cfg.ransac_threshold_m)
+                .filter(|i| plane.distance(&at(i)).abs() > cfg.ransac_threshold_m)
                 .copied()
                 .collect();
             if rest.len() < cfg.min_table_points as usize {
@@ -215,13 +247,18 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
             });
         }
         // Auto: only an object-sized cloud may be taken as one segmented object.
-        let extent = extent_of(&points);
+        let extent = bb_lo
+            .iter()
+            .zip(&bb_hi)
+            .map(|(l, h)| (h - l) as f64)
+            .fold(0.0, f64::max)
+            .min(extent_of(&valid.iter().map(at).collect::<Vec<_>>()));
         if extent > cfg.max_object_extent_m {
             return Err(NoObject {
                 reason: format!(
-                    "no table plane with an object standing on it within reach (tried {} planes), and the \
-                     cloud spans {extent:.2} m, more than isolate.max_object_extent_m = {} m, \
-                     so it is not one segmented object",
+                    "no table plane with an object standing on it within reach (tried {} planes), \
+                     and the cloud spans {extent:.2} m, more than isolate.max_object_extent_m = {} \
+                     m, so it is not one segmented object",
                     counts.planes_tried, cfg.max_object_extent_m
                 ),
                 counts,
@@ -230,6 +267,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
     }
 
     // One segmented object: cluster and keep the selected cluster.
+    let points: Vec<Point3<f64>> = valid.iter().map(at).collect();
     let voxels = voxel_grid(&points, cfg.voxel_size_m);
     let clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
     let candidates: Vec<&Vec<usize>> = clusters
@@ -238,7 +276,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         .collect();
     counts.voxels = voxels.len();
     counts.clusters = clusters.len();
-    match select(&candidates, &voxels, &origin, &axis, cfg, config) {
+    match select(&candidates, &voxels, &origin, &axis, config) {
         Some(target) => Ok(finish(
             Segmentation::Segmented,
             None,
@@ -250,26 +288,15 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         None => Err(NoObject {
             reason: format!(
                 "no object-sized cluster: {} clusters, none with at least {} voxels and an \
-                 extent under {} m",
+                 extent from {} to {} m",
                 clusters.len(),
                 cfg.min_cluster_points,
+                cfg.min_object_extent_m,
                 cfg.max_object_extent_m
             ),
             counts,
         }),
     }
-}
-
-fn surrounds(points: &[[f32; 3]], origin: &Point3<f64>) -> bool {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points.iter().filter(|p| is_finite(p)) {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k] as f64);
-            hi[k] = hi[k].max(p[k] as f64);
-        }
-    }
-    (0..3).all(|k| lo[k] <= origin[k] && origin[k] <= hi[k])
 }
 
 fn finish(
@@ -354,7 +381,6 @@ fn select<'a>(
     voxels: &[(Point3<f64>, u64)],
     origin: &Point3<f64>,
     axis: &Unit<Vector3<f64>>,
-    _cfg: &IsolateConfig,
     config: &PlannerConfig,
 ) -> Option<&'a Vec<usize>> {
     let score = |c: &Vec<usize>| -> f64 {
