@@ -185,6 +185,9 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 break;
             };
             let plane = plane.facing(&origin);
+            // No point farther than reach + extent can belong to a reachable
+            // object: leave the background out of voxels and clusters.
+            let far2 = (cfg.max_object_distance_m + cfg.max_object_extent_m).powi(2);
             let mut inliers = 0;
             let mut above: Vec<Point3<f64>> = Vec::new();
             for i in &valid {
@@ -192,7 +195,10 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 let d = plane.distance(&p);
                 if d.abs() <= cfg.ransac_threshold_m {
                     inliers += 1;
-                } else if d > 0.0 && d <= cfg.max_object_height_m {
+                } else if d > 0.0
+                    && d <= cfg.max_object_height_m
+                    && (p - origin).norm_squared() <= far2
+                {
                     above.push(p);
                 }
             }
@@ -247,12 +253,18 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
             });
         }
         // Auto: only an object-sized cloud may be taken as one segmented object.
-        let extent = bb_lo
+        // A bounding-box side over √3 × the limit exceeds it along some
+        // principal axis too, so the PCA is only run when it can decide.
+        let box_side = bb_lo
             .iter()
             .zip(&bb_hi)
             .map(|(l, h)| (h - l) as f64)
-            .fold(0.0, f64::max)
-            .min(extent_of(&valid.iter().map(at).collect::<Vec<_>>()));
+            .fold(0.0, f64::max);
+        let extent = if box_side > 3f64.sqrt() * cfg.max_object_extent_m {
+            box_side
+        } else {
+            extent_of(&valid.iter().map(at).collect::<Vec<_>>())
+        };
         if extent > cfg.max_object_extent_m {
             return Err(NoObject {
                 reason: format!(
@@ -488,8 +500,7 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
         i
     }
     let tol2 = tolerance * tolerance;
-    for c in 0..cell_coords.len() {
-        let [x, y, z] = cell_coords[c];
+    for (c, &[x, y, z]) in cell_coords.iter().enumerate() {
         for dx in -2..=2i64 {
             for dy in -2..=2i64 {
                 for dz in -2..=2i64 {
@@ -531,6 +542,7 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::planner::geom::SplitMix64;
 
     #[test]
     fn clusters_split_at_the_tolerance() {
@@ -543,6 +555,57 @@ mod tests {
         assert_eq!(c.len(), 2);
         assert_eq!(c[0].len(), 20);
         assert_eq!(c[1].len(), 10);
+    }
+
+    /// The cell-union clustering gives the same partition as the textbook
+    /// O(n²) flood fill on random scenes of blobs and scattered points.
+    #[test]
+    fn clusters_match_brute_force() {
+        let mut rng = SplitMix64::new(11);
+        for trial in 0..20 {
+            let mut pts = Vec::new();
+            for _ in 0..6 {
+                let c = Vector3::new(rng.unit(), rng.unit(), rng.unit()) * 0.5;
+                for _ in 0..60 {
+                    let d = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.01;
+                    pts.push((Point3::from(c + d), 0u64));
+                }
+            }
+            for _ in 0..50 {
+                pts.push((Point3::new(rng.unit(), rng.unit(), rng.unit()) * 0.5, 0));
+            }
+            let tol = 0.005 + 0.02 * rng.unit();
+            let fast = euclidean_clusters(&pts, tol);
+            // Brute force: BFS over all pairs.
+            let n = pts.len();
+            let mut label = vec![usize::MAX; n];
+            let mut slow: Vec<Vec<usize>> = Vec::new();
+            for s in 0..n {
+                if label[s] != usize::MAX {
+                    continue;
+                }
+                let id = slow.len();
+                let mut stack = vec![s];
+                label[s] = id;
+                let mut members = Vec::new();
+                while let Some(i) = stack.pop() {
+                    members.push(i);
+                    for j in 0..n {
+                        if label[j] == usize::MAX && (pts[i].0 - pts[j].0).norm() <= tol {
+                            label[j] = id;
+                            stack.push(j);
+                        }
+                    }
+                }
+                members.sort_unstable();
+                slow.push(members);
+            }
+            let mut a = fast.clone();
+            let mut b = slow;
+            a.sort();
+            b.sort();
+            assert_eq!(a, b, "trial {trial}, tolerance {tol}");
+        }
     }
 
     #[test]
