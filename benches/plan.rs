@@ -98,6 +98,67 @@ fn a_isolate(bencher: Bencher, name: &str) {
     bencher.bench(|| isolate::isolate(black_box(&cloud), &config).map(|i| i.object.len()));
 }
 
+/// The cloud-frame points that stand above the table, as stage A sees them.
+fn above_table(name: &str, config: &PlannerConfig) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+    let (cloud, _) = input(name);
+    let iso = isolate::isolate(&cloud, config).unwrap();
+    let plane = iso.table.expect("benchmark scenes have a table").plane;
+    let valid: Vec<Point3<f64>> = cloud
+        .points
+        .iter()
+        .filter(|p| graspd::cloud::is_finite(p))
+        .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let above = valid
+        .iter()
+        .filter(|p| {
+            let d = plane.distance(p);
+            d > config.isolate.ransac_threshold_m && d < config.isolate.max_object_height_m
+        })
+        .copied()
+        .collect();
+    (valid, above)
+}
+
+#[divan::bench(args = INPUTS)]
+fn a1_ransac_table(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let (valid, _) = above_table(name, &config);
+    let sample: Vec<Point3<f64>> = valid
+        .iter()
+        .step_by((valid.len() / 2000).max(1))
+        .copied()
+        .collect();
+    let c = &config.isolate;
+    bencher.bench(|| {
+        let mut rng = graspd::planner::geom::SplitMix64::new(c.ransac_seed);
+        graspd::planner::geom::ransac_plane(
+            black_box(&sample),
+            c.ransac_threshold_m,
+            c.ransac_iterations,
+            usize::MAX,
+            &mut rng,
+        )
+    });
+}
+
+#[divan::bench(args = INPUTS)]
+fn a2_voxel_grid(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let (_, above) = above_table(name, &config);
+    bencher.bench(|| isolate::voxel_grid(black_box(&above), config.isolate.voxel_size_m));
+}
+
+#[divan::bench(args = INPUTS)]
+fn a3_clusters(bencher: Bencher, name: &str) {
+    let config = PlannerConfig::default();
+    let (_, above) = above_table(name, &config);
+    let voxels = isolate::voxel_grid(&above, config.isolate.voxel_size_m);
+    bencher.bench(|| {
+        isolate::euclidean_clusters(black_box(&voxels), config.isolate.cluster_tolerance_m)
+    });
+}
+
 #[divan::bench(args = INPUTS)]
 fn c_object_frame(bencher: Bencher, name: &str) {
     let config = PlannerConfig::default();
