@@ -125,41 +125,46 @@ pub fn parse_pose(s: &str) -> Result<Isometry3<f64>, String> {
 
 fn run_plan(args: PlanArgs) -> Result<(), String> {
     let config = load_config(args.config.as_deref())?;
-    let (cloud, world_from_sensor, source): (PointCloud, Isometry3<f64>, String) =
-        match (&args.cloud, &args.synthetic) {
-            (Some(path), None) => {
-                let cloud = read_cloud(path).map_err(|e| e.to_string())?;
-                let pose = match &args.world_from_sensor {
-                    Some(s) => parse_pose(s)?,
-                    // No pose: the world is the cloud's own frame, so the answer's
-                    // numbers are in the same frame as the file's points.
-                    None => cloud.cloud_from_sensor,
-                };
-                (cloud, pose, path.display().to_string())
-            }
-            (None, Some(name)) => {
-                let shape = Shape::builtin(name).ok_or_else(|| {
-                    format!(
-                        "--synthetic {name:?}: not one of {}",
-                        Shape::BUILTIN.join(", ")
-                    )
-                })?;
-                let view = sim::tabletop_view(
-                    shape,
-                    args.yaw_deg.to_radians(),
-                    args.distance,
-                    args.elevation_deg.to_radians(),
-                    0.0,
-                    &Camera::kinect(),
-                );
-                (
-                    view.cloud,
-                    view.world_from_sensor,
-                    format!("synthetic {name} (yaw {}°)", args.yaw_deg),
+    let (cloud, world_from_sensor, source): (PointCloud, Isometry3<f64>, String) = match (
+        &args.cloud,
+        &args.synthetic,
+    ) {
+        (Some(path), None) => {
+            let cloud = read_cloud(path).map_err(|e| e.to_string())?;
+            let pose = match &args.world_from_sensor {
+                Some(s) => parse_pose(s)?,
+                // No pose: the world is the cloud's own frame, so the answer's
+                // numbers are in the same frame as the file's points.
+                None => cloud.cloud_from_sensor,
+            };
+            (cloud, pose, path.display().to_string())
+        }
+        (None, Some(_)) if args.world_from_sensor.is_some() => {
+            return Err("--world-from-sensor does not apply to --synthetic: the scene places its own camera".into());
+        }
+        (None, Some(name)) => {
+            let shape = Shape::builtin(name).ok_or_else(|| {
+                format!(
+                    "--synthetic {name:?}: not one of {}",
+                    Shape::BUILTIN.join(", ")
                 )
-            }
-            _ => return Err("give a cloud file or --synthetic OBJECT (not both)".into()),
-        };
+            })?;
+            let view = sim::tabletop_view(
+                shape,
+                args.yaw_deg.to_radians(),
+                args.distance,
+                args.elevation_deg.to_radians(),
+                0.0,
+                &Camera::kinect(),
+            );
+            (
+                view.cloud,
+                view.world_from_sensor,
+                format!("synthetic {name} (yaw {}°)", args.yaw_deg),
+            )
+        }
+        _ => return Err("give a cloud file or --synthetic OBJECT (not both)".into()),
+    };
     let (plan, trace) = planner::plan_traced(&cloud, &world_from_sensor, &config);
     if let Some(svg) = &args.svg {
         let text = crate::svg::render(&plan, &trace, &config, &source);

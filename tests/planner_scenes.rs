@@ -281,3 +281,54 @@ fn plans_are_deterministic() {
     let b = serde_json::to_value(plan_view(&v).outcome).unwrap();
     assert_eq!(a, b);
 }
+
+/// Degenerate and hostile clouds give an outcome with a reason, never a panic.
+#[test]
+fn degenerate_clouds_never_panic() {
+    use graspd::cloud::PointCloud;
+    let mut rng = graspd::planner::geom::SplitMix64::new(99);
+    let mut random = |n: usize, scale: f32, offset: f32| -> Vec<[f32; 3]> {
+        (0..n)
+            .map(|_| [0; 3].map(|_: i32| offset + scale * rng.unit() as f32))
+            .collect()
+    };
+    let cases: Vec<(&str, Vec<[f32; 3]>)> = vec![
+        ("empty", vec![]),
+        ("one point", vec![[0.0, 0.0, 1.0]]),
+        ("all identical", vec![[0.1, 0.2, 1.0]; 5000]),
+        (
+            "a line",
+            (0..5000)
+                .map(|i| [0.0, 0.0, 0.6 + i as f32 * 1e-4])
+                .collect(),
+        ),
+        (
+            "a flat patch",
+            (0..5000)
+                .map(|i| [(i % 70) as f32 * 0.002, (i / 70) as f32 * 0.002, 1.0])
+                .collect(),
+        ),
+        ("random cube", random(20_000, 0.3, 0.6)),
+        ("huge coordinates", vec![[1e30, -1e30, 1e30]; 1000]),
+        ("all NaN", vec![[f32::NAN; 3]; 1000]),
+        ("infinities", vec![[f32::INFINITY, 0.0, 1.0]; 1000]),
+    ];
+    let config = PlannerConfig::default();
+    for (name, points) in cases {
+        for pose in [
+            Isometry3::identity(),
+            Isometry3::translation(f64::NAN, 0.0, 0.0),
+        ] {
+            let p = plan(&PointCloud::unorganized(points.clone()), &pose, &config);
+            assert!(
+                !p.reason.is_empty(),
+                "{name}: an outcome always has a reason"
+            );
+            assert!(
+                !matches!(p.outcome, Outcome::Grasp { .. }) || name == "random cube",
+                "{name}: {}",
+                p.reason
+            );
+        }
+    }
+}

@@ -254,6 +254,10 @@ pub enum ConfigError {
     Parse(String),
 }
 
+fn out_of_range(key: &'static str, value: f64, rule: &'static str) -> ConfigError {
+    ConfigError::OutOfRange { key, value, rule }
+}
+
 impl PlannerConfig {
     /// Parses TOML (unknown keys are errors) and validates.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
@@ -268,33 +272,33 @@ impl PlannerConfig {
             if v.is_finite() && v > 0.0 && v <= max {
                 Ok(())
             } else {
-                Err(ConfigError::OutOfRange {
+                Err(out_of_range(
                     key,
-                    value: v,
-                    rule: "must be positive and finite, and not absurdly large",
-                })
+                    v,
+                    "must be positive and finite, and not absurdly large",
+                ))
             }
         }
         fn non_negative(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
             if v.is_finite() && (0.0..=max).contains(&v) {
                 Ok(())
             } else {
-                Err(ConfigError::OutOfRange {
+                Err(out_of_range(
                     key,
-                    value: v,
-                    rule: "must be zero or positive, finite, and not absurdly large",
-                })
+                    v,
+                    "must be zero or positive, finite, and not absurdly large",
+                ))
             }
         }
         fn count(key: &'static str, v: u32, min: u32, max: u32) -> Result<(), ConfigError> {
             if (min..=max).contains(&v) {
                 Ok(())
             } else {
-                Err(ConfigError::OutOfRange {
+                Err(out_of_range(
                     key,
-                    value: v as f64,
-                    rule: "count outside its allowed range",
-                })
+                    v as f64,
+                    "count outside its allowed range",
+                ))
             }
         }
         let g = &self.gripper;
@@ -305,30 +309,30 @@ impl PlannerConfig {
         non_negative("gripper.clearance_m", g.clearance_m, 0.1)?;
         positive("gripper.pregrasp_distance_m", g.pregrasp_distance_m, 2.0)?;
         if 2.0 * g.clearance_m >= g.max_opening_m {
-            return Err(ConfigError::OutOfRange {
-                key: "gripper.clearance_m",
-                value: g.clearance_m,
-                rule: "twice the clearance must be less than gripper.max_opening_m",
-            });
+            return Err(out_of_range(
+                "gripper.clearance_m",
+                g.clearance_m,
+                "twice the clearance must be less than gripper.max_opening_m",
+            ));
         }
         let s = &self.sensor;
         non_negative("sensor.min_range_m", s.min_range_m, 100.0)?;
         positive("sensor.max_range_m", s.max_range_m, 100.0)?;
         if s.max_range_m <= s.min_range_m {
-            return Err(ConfigError::OutOfRange {
-                key: "sensor.max_range_m",
-                value: s.max_range_m,
-                rule: "must be greater than sensor.min_range_m",
-            });
+            return Err(out_of_range(
+                "sensor.max_range_m",
+                s.max_range_m,
+                "must be greater than sensor.min_range_m",
+            ));
         }
         let i = &self.isolate;
         positive("isolate.voxel_size_m", i.voxel_size_m, 0.1)?;
         if i.voxel_size_m < 0.0005 {
-            return Err(ConfigError::OutOfRange {
-                key: "isolate.voxel_size_m",
-                value: i.voxel_size_m,
-                rule: "must be at least 0.0005 m",
-            });
+            return Err(out_of_range(
+                "isolate.voxel_size_m",
+                i.voxel_size_m,
+                "must be at least 0.0005 m",
+            ));
         }
         positive("isolate.ransac_threshold_m", i.ransac_threshold_m, 0.2)?;
         count("isolate.ransac_iterations", i.ransac_iterations, 1, 100_000)?;
@@ -357,11 +361,11 @@ impl PlannerConfig {
         )?;
         non_negative("isolate.support_gap_m", i.support_gap_m, 1.0)?;
         if i.cluster_tolerance_m < i.voxel_size_m {
-            return Err(ConfigError::OutOfRange {
-                key: "isolate.cluster_tolerance_m",
-                value: i.cluster_tolerance_m,
-                rule: "must be at least isolate.voxel_size_m, or every voxel is its own cluster",
-            });
+            return Err(out_of_range(
+                "isolate.cluster_tolerance_m",
+                i.cluster_tolerance_m,
+                "must be at least isolate.voxel_size_m, or every voxel is its own cluster",
+            ));
         }
         let r = &self.search;
         positive("search.row_step_m", r.row_step_m, 0.1)?;
@@ -391,11 +395,11 @@ impl PlannerConfig {
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;
         if !(s.min_range_m..=s.max_range_m).contains(&n.distance_m) {
-            return Err(ConfigError::OutOfRange {
-                key: "next_view.distance_m",
-                value: n.distance_m,
-                rule: "must lie within [sensor.min_range_m, sensor.max_range_m]",
-            });
+            return Err(out_of_range(
+                "next_view.distance_m",
+                n.distance_m,
+                "must lie within [sensor.min_range_m, sensor.max_range_m]",
+            ));
         }
         Ok(())
     }

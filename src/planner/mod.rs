@@ -52,6 +52,23 @@ pub struct Trace {
 }
 
 /// Plans a grasp (or the next view) for the object in `cloud`.
+///
+/// `world_from_sensor` places the sensor in the world; every pose in the
+/// answer is in the world frame. Never panics: bad geometry is an outcome
+/// with a reason.
+///
+/// ```
+/// use graspd::planner::{plan, Outcome, PlannerConfig};
+/// use graspd::sim::{tabletop_view, Camera, Shape};
+///
+/// // A can on a table, seen from 0.7 m at 30° elevation by a 320×240 camera.
+/// let view = tabletop_view(Shape::builtin("can").unwrap(), 0.0, 0.7, 0.52, 0.0, &Camera::kinect_scaled(2));
+/// let answer = plan(&view.cloud, &view.world_from_sensor, &PlannerConfig::default());
+/// match answer.outcome {
+///     Outcome::Grasp { grasp, .. } => assert!(grasp.opening_m <= 0.10),
+///     other => panic!("{}: {}", other.name(), answer.reason),
+/// }
+/// ```
 pub fn plan(
     cloud: &PointCloud,
     world_from_sensor: &Isometry3<f64>,
@@ -83,6 +100,7 @@ fn plan_inner(
 ) -> Plan {
     let start = Instant::now();
     let mut d = Diagnostics::default();
+    d.points_input = cloud.points.len();
     let answer =
         |outcome: Outcome, reason: String, object: Option<ObjectInfo>, mut d: Diagnostics| {
             d.total_ms = ms(start);
@@ -94,6 +112,33 @@ fn plan_inner(
                 diagnostics: d,
             }
         };
+
+    let finite_pose = world_from_sensor
+        .translation
+        .vector
+        .iter()
+        .all(|v| v.is_finite())
+        && world_from_sensor
+            .rotation
+            .coords
+            .iter()
+            .all(|v| v.is_finite())
+        && cloud
+            .cloud_from_sensor
+            .translation
+            .vector
+            .iter()
+            .all(|v| v.is_finite())
+        && cloud
+            .cloud_from_sensor
+            .rotation
+            .coords
+            .iter()
+            .all(|v| v.is_finite());
+    if !finite_pose {
+        let reason = "world_from_sensor or the cloud's viewpoint is not finite".to_string();
+        return answer(Outcome::NoObject, reason, None, d);
+    }
 
     // A. Isolate the object (cloud frame).
     let t = Instant::now();

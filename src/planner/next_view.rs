@@ -73,6 +73,9 @@ pub fn next_view(
         .filter(|p| plane.distance(p).abs() <= nv.plane_threshold_m)
         .map(|p| Vector2::new(p.x, p.z))
         .collect();
+    if inliers.len() < 3 {
+        return None;
+    }
     // The plane's trace in XOZ runs perpendicular to its normal's XOZ part.
     let n_xz = Vector2::new(plane.normal.x, plane.normal.z);
     let (u, n_dir) = if n_xz.norm() > 0.2 {

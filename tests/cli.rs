@@ -1,0 +1,140 @@
+//! The `graspd` binary as a user runs it.
+
+mod common;
+
+use std::process::Command;
+
+fn graspd(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(args)
+        .output()
+        .expect("graspd runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn synthetic_default_prints_the_json_model() {
+    let (ok, out, err) = graspd(&["plan", "--synthetic", "bottle", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["outcome"], "grasp");
+    assert_eq!(v["frame"], "world");
+    assert!(v["reason"].as_str().is_some_and(|r| !r.is_empty()));
+    assert_eq!(v["grasp"]["position"].as_array().unwrap().len(), 3);
+    let q: Vec<f64> = v["grasp"]["orientation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(
+        (q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9,
+        "unit quaternion {q:?}"
+    );
+    for key in ["opening_m", "delta_rad", "z_diff_m"] {
+        assert!(v["grasp"][key].as_f64().is_some(), "grasp.{key}");
+    }
+    for key in [
+        "isolate_ms",
+        "to_world_ms",
+        "object_frame_ms",
+        "contour_ms",
+        "zone_ms",
+        "balance_ms",
+        "next_view_ms",
+        "total_ms",
+    ] {
+        assert!(
+            v["diagnostics"][key].as_f64().is_some(),
+            "diagnostics.{key}"
+        );
+    }
+}
+
+#[test]
+fn next_view_json_has_the_sensor_pose() {
+    let (ok, out, err) = graspd(&["plan", "--synthetic", "box", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["outcome"], "next_view");
+    assert_eq!(
+        v["next_view"]["sensor_position"].as_array().unwrap().len(),
+        3
+    );
+    assert_eq!(
+        v["next_view"]["sensor_orientation"]
+            .as_array()
+            .unwrap()
+            .len(),
+        4
+    );
+    assert_eq!(v["next_view"]["rule"], "tangent");
+}
+
+#[test]
+fn real_cloud_with_pose_names_frames_and_draws_svg() {
+    let Some(p) = common::data_file("clouds/krylon.pcd") else {
+        return;
+    };
+    let svg = std::env::temp_dir().join(format!("graspd-cli-{}.svg", std::process::id()));
+    let (ok, out, err) = graspd(&[
+        "plan",
+        p.to_str().unwrap(),
+        "--world-from-sensor",
+        "0.4,0,0.3,0,0,0,1",
+        "--svg",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("outcome: grasp"), "{out}");
+    assert!(
+        out.contains("world frame"),
+        "every number names its frame: {out}"
+    );
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.starts_with("<svg") && text.contains("<polygon") && text.contains("δ ="),
+        "SVG has the contour and δ"
+    );
+}
+
+#[test]
+fn bad_inputs_are_refused_with_the_field_named() {
+    let (ok, _, err) = graspd(&[
+        "plan",
+        "--synthetic",
+        "bottle",
+        "--world-from-sensor",
+        "1,2,3,0,0,0,1",
+    ]);
+    assert!(!ok && err.contains("--world-from-sensor"), "{err}");
+    if let Some(p) = common::data_file("clouds/milk.pcd") {
+        let (ok, _, err) = graspd(&["plan", p.to_str().unwrap(), "--world-from-sensor", "1,2,3"]);
+        assert!(!ok && err.contains("7 finite numbers"), "{err}");
+        let (ok, _, err) = graspd(&[
+            "plan",
+            p.to_str().unwrap(),
+            "--world-from-sensor",
+            "0,0,0,0,0,0,2",
+        ]);
+        assert!(!ok && err.contains("norm"), "{err}");
+    }
+    let cfg = std::env::temp_dir().join(format!("graspd-bad-{}.toml", std::process::id()));
+    std::fs::write(&cfg, "[gripper]\nmax_opening_m = -0.1\n").unwrap();
+    let (ok, _, err) = graspd(&[
+        "plan",
+        "--synthetic",
+        "bottle",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("gripper.max_opening_m"), "{err}");
+    let (ok, _, err) = graspd(&["plan", "/nonexistent/cloud.pcd"]);
+    assert!(!ok && err.contains("/nonexistent/cloud.pcd"), "{err}");
+    let (ok, _, err) = graspd(&["plan", "--synthetic", "teapot"]);
+    assert!(!ok && err.contains("teapot"), "{err}");
+}
