@@ -99,8 +99,10 @@ fn plan_inner(
     mut trace: Option<&mut Trace>,
 ) -> Plan {
     let start = Instant::now();
-    let mut d = Diagnostics::default();
-    d.points_input = cloud.points.len();
+    let mut d = Diagnostics {
+        points_input: cloud.points.len(),
+        ..Default::default()
+    };
     let answer =
         |outcome: Outcome, reason: String, object: Option<ObjectInfo>, mut d: Diagnostics| {
             d.total_ms = ms(start);
