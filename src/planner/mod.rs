@@ -338,62 +338,10 @@ fn plan_inner(
                 d.next_view_ms = ms(t);
                 match nv {
                     Some(nv) => {
-                        let why = match trigger {
-                            Trigger::NoGraspableRow => format!(
-                                "no row narrower than the grasp range {:.3} m (narrowest {:.3} m)",
-                                g.max_opening_m,
-                                contour.rows.iter().map(|r| r.width()).fold(f64::INFINITY, f64::min)
-                            ),
-                            Trigger::ZoneShorterThanHand => format!(
-                                "the longest graspable run is {:.3} m along Y, shorter than the hand ({:.3} m)",
-                                zone.longest_run_m(contour.step),
-                                g.hand_width_m
-                            ),
-                            Trigger::XozFailed => format!(
-                                "XOZ check failed on {} of {} windows (best |Z1 − Z2| = {:.4} m ≥ Z_max {:.4} m)",
-                                d.windows_xoz_failed,
-                                evaluated.len(),
-                                evaluated
-                                    .iter()
-                                    .filter_map(|e| match e.verdict {
-                                        Verdict::XozFailed { z_diff_m } => Some(z_diff_m),
-                                        _ => None,
-                                    })
-                                    .fold(f64::INFINITY, f64::min),
-                                config.search.z_diff_max_m
-                            ),
-                        };
-                        let rule = match nv.rule {
-                            next_view::Rule::Tangent => format!(
-                                "main plane {:.3} m wide in XOZ > grasp range {:.3} m → tangent, β = α = {:.1}°",
-                                nv.main_plane_width_m,
-                                g.max_opening_m,
-                                nv.alpha_rad.to_degrees()
-                            ),
-                            next_view::Rule::Perpendicular => format!(
-                                "main plane {:.3} m wide in XOZ ≤ grasp range {:.3} m → perpendicular, β = π/2 − α = {:.1}°",
-                                nv.main_plane_width_m,
-                                g.max_opening_m,
-                                nv.beta_rad.abs().to_degrees()
-                            ),
-                        };
-                        let pose = Pose::from(&nv.world_from_sensor);
-                        let next_view = NextView {
-                            sensor_position: pose.position,
-                            sensor_orientation: pose.orientation,
-                            rule: nv.rule,
-                            trigger,
-                            alpha_rad: nv.alpha_rad,
-                            beta_rad: nv.beta_rad,
-                            main_plane_width_m: nv.main_plane_width_m,
-                            distance_m: nv.distance_m,
-                        };
-                        answer(
-                            Outcome::NextView { next_view },
-                            format!("{why}; {rule}"),
-                            Some(info),
-                            d,
-                        )
+                        let why = trigger_reason(trigger, &contour, &zone, &evaluated, config);
+                        let reason = format!("{why}; {}", rule_reason(&nv, config));
+                        let next_view = NextView::new(&nv, trigger);
+                        answer(Outcome::NextView { next_view }, reason, Some(info), d)
                     }
                     None => answer(
                         Outcome::NoGrasp,
@@ -490,6 +438,65 @@ fn to_grasp(e: &Evaluated, frame: &ObjectFrame, config: &PlannerConfig) -> Grasp
             e.window.y_center_m - (e.window.rows.len() - 1) as f64 * step / 2.0,
             e.window.y_center_m + (e.window.rows.len() - 1) as f64 * step / 2.0,
         ],
+    }
+}
+
+/// Why the view gave no grasp, in words.
+fn trigger_reason(
+    trigger: Trigger,
+    contour: &Contour,
+    zone: &Zone,
+    evaluated: &[Evaluated],
+    config: &PlannerConfig,
+) -> String {
+    let g = &config.gripper;
+    match trigger {
+        Trigger::NoGraspableRow => format!(
+            "no row narrower than the grasp range {:.3} m (narrowest {:.3} m)",
+            g.max_opening_m,
+            contour
+                .rows
+                .iter()
+                .map(|r| r.width())
+                .fold(f64::INFINITY, f64::min)
+        ),
+        Trigger::ZoneShorterThanHand => format!(
+            "the longest graspable run is {:.3} m along Y, shorter than the hand ({:.3} m)",
+            zone.longest_run_m(contour.step),
+            g.hand_width_m
+        ),
+        Trigger::XozFailed => {
+            let failed: Vec<f64> = evaluated
+                .iter()
+                .filter_map(|e| match e.verdict {
+                    Verdict::XozFailed { z_diff_m } => Some(z_diff_m),
+                    _ => None,
+                })
+                .collect();
+            format!(
+                "XOZ check failed on {} of {} windows (best |Z1 − Z2| = {:.4} m ≥ Z_max {:.4} m)",
+                failed.len(),
+                evaluated.len(),
+                failed.iter().copied().fold(f64::INFINITY, f64::min),
+                config.search.z_diff_max_m
+            )
+        }
+    }
+}
+
+/// Which of stage H's rules fired, in words.
+fn rule_reason(nv: &next_view::NextViewPlan, config: &PlannerConfig) -> String {
+    let range = config.gripper.max_opening_m;
+    let d = nv.main_plane_width_m;
+    match nv.rule {
+        next_view::Rule::Tangent => format!(
+            "main plane {d:.3} m wide in XOZ > grasp range {range:.3} m → tangent, β = α = {:.1}°",
+            nv.alpha_rad.to_degrees()
+        ),
+        next_view::Rule::Perpendicular => format!(
+            "main plane {d:.3} m wide in XOZ ≤ grasp range {range:.3} m → perpendicular, β = π/2 − α = {:.1}°",
+            nv.beta_rad.abs().to_degrees()
+        ),
     }
 }
 

@@ -90,6 +90,23 @@ pub struct NextView {
     pub distance_m: f64,
 }
 
+impl NextView {
+    /// The answer's form of stage H's plan.
+    pub fn new(nv: &super::next_view::NextViewPlan, trigger: Trigger) -> Self {
+        let pose = Pose::from(&nv.world_from_sensor);
+        Self {
+            sensor_position: pose.position,
+            sensor_orientation: pose.orientation,
+            rule: nv.rule,
+            trigger,
+            alpha_rad: nv.alpha_rad,
+            beta_rad: nv.beta_rad,
+            main_plane_width_m: nv.main_plane_width_m,
+            distance_m: nv.distance_m,
+        }
+    }
+}
+
 /// The kind of answer.
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
