@@ -6,5 +6,6 @@
 pub mod cli;
 pub mod cloud;
 pub mod planner;
+pub mod robot;
 pub mod sim;
 pub mod svg;

@@ -1,0 +1,85 @@
+//! Forward kinematics of the real UR5 URDF against Universal Robots'
+//! published DH table (`../shared/data/SOURCES.md`).
+
+mod common;
+
+use graspd::planner::geom::SplitMix64;
+use graspd::robot::{load_urdf, RobotProfile};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+/// UR5 (CB3) DH: (a, d, alpha) per joint.
+const DH: [(f64, f64, f64); 6] = [
+    (0.0, 0.089159, std::f64::consts::FRAC_PI_2),
+    (-0.425, 0.0, 0.0),
+    (-0.39225, 0.0, 0.0),
+    (0.0, 0.10915, std::f64::consts::FRAC_PI_2),
+    (0.0, 0.09465, -std::f64::consts::FRAC_PI_2),
+    (0.0, 0.0823, 0.0),
+];
+
+fn dh_forward(q: &[f64]) -> Isometry3<f64> {
+    let mut t = Isometry3::identity();
+    for (k, &(a, d, alpha)) in DH.iter().enumerate() {
+        t *= UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[k]);
+        t *= Translation3::new(a, 0.0, d);
+        t *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha);
+    }
+    t
+}
+
+#[test]
+fn urdf_fk_matches_the_dh_table_over_random_configurations() {
+    let Some(path) = common::data_file("robots/ur5/ur5_robot.urdf") else {
+        return;
+    };
+    let chain = load_urdf(&path, "base", "tool0").unwrap();
+    let builtin = RobotProfile::builtin_ur5().chain.unwrap();
+    let names: Vec<String> = chain.joint_names().map(String::from).collect();
+    assert_eq!(
+        names,
+        builtin.joint_names().map(String::from).collect::<Vec<_>>()
+    );
+    let mut rng = SplitMix64::new(2024);
+    let mut worst_pos: f64 = 0.0;
+    let mut worst_rot: f64 = 0.0;
+    for _ in 0..1000 {
+        let q: Vec<f64> = (0..6)
+            .map(|k| {
+                if k == 2 {
+                    (rng.unit() * 2.0 - 1.0) * 3.1
+                } else {
+                    (rng.unit() * 2.0 - 1.0) * 6.2
+                }
+            })
+            .collect();
+        let positions = chain.positions(&names, &q).unwrap();
+        let urdf = chain.forward(&positions);
+        let dh = dh_forward(&q);
+        worst_pos = worst_pos.max((urdf.translation.vector - dh.translation.vector).norm());
+        worst_rot = worst_rot.max(urdf.rotation.angle_to(&dh.rotation));
+        // The compiled-in profile is the same robot.
+        let b = builtin.forward(&builtin.positions(&names, &q).unwrap());
+        assert!((b.translation.vector - urdf.translation.vector).norm() < 1e-12);
+        assert!(b.rotation.angle_to(&urdf.rotation) < 1e-9);
+    }
+    assert!(worst_pos <= 1e-9, "worst position error {worst_pos:e} m");
+    // tool0 is defined to be the DH flange frame.
+    assert!(
+        worst_rot <= 1e-6,
+        "worst orientation error {worst_rot:e} rad"
+    );
+}
+
+#[test]
+fn missing_links_are_named() {
+    let Some(path) = common::data_file("robots/ur5/ur5_robot.urdf") else {
+        return;
+    };
+    let e = load_urdf(&path, "base", "camera_link")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("camera_link") && e.contains("ur5_robot.urdf"),
+        "{e}"
+    );
+}
