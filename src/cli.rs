@@ -25,6 +25,20 @@ struct Cli {
 enum Command {
     /// Plan a grasp on one cloud (a PCD/PLY file, or a built-in synthetic scene).
     Plan(PlanArgs),
+    /// Serve gRPC and HTTP/JSON on one port until SIGTERM or Ctrl-C.
+    Serve {
+        /// Service configuration (TOML); then GRASPD_* environment variables; then flags.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Address to listen on, e.g. 0.0.0.0:50051.
+        #[arg(long)]
+        listen: Option<String>,
+        /// Planner threads (0 = one per core).
+        #[arg(long)]
+        workers: Option<usize>,
+    },
+    /// Send one cloud to a running graspd and print the answer.
+    Call(CallArgs),
     /// Plan on every cloud in a folder and write docs/results.md with an SVG each.
     Report {
         /// Folder of .pcd / .ply clouds.
@@ -35,6 +49,38 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+}
+
+#[derive(clap::Args)]
+struct CallArgs {
+    /// Server address (host:port).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    addr: String,
+    /// Robot profile id.
+    #[arg(long, default_value = "ur5")]
+    robot: String,
+    /// Joint positions [rad], in the robot's joint order (see `GET /v1/robots`).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    joints: Option<Vec<f64>>,
+    /// Or the sensor pose directly: x,y,z,qx,qy,qz,qw.
+    #[arg(long, allow_hyphen_values = true)]
+    world_from_sensor: Option<String>,
+    /// Cloud file (.pcd / .ply). Omit with --synthetic.
+    cloud: Option<PathBuf>,
+    /// A built-in synthetic scene instead of a file (sent with its true sensor pose).
+    #[arg(long)]
+    synthetic: Option<String>,
+    #[arg(long, value_enum, default_value = "quantized")]
+    encoding: crate::service::client::Encoding,
+    /// none, zstd or lz4.
+    #[arg(long, default_value = "zstd")]
+    codec: String,
+    /// Use HTTP/JSON instead of gRPC.
+    #[arg(long)]
+    http: bool,
+    /// Deadline for the request [ms].
+    #[arg(long)]
+    timeout_ms: Option<u64>,
 }
 
 #[derive(clap::Args)]
@@ -77,6 +123,12 @@ pub fn main() -> ExitCode {
             out,
             config,
         } => run_report(&clouds, &out, config.as_deref()),
+        Command::Serve {
+            config,
+            listen,
+            workers,
+        } => run_serve(config.as_deref(), listen, workers),
+        Command::Call(args) => run_call(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -352,4 +404,174 @@ fn run_report(dir: &Path, out: &Path, config: Option<&Path>) -> Result<(), Strin
     std::fs::write(&path, md).map_err(|e| format!("{}: {e}", path.display()))?;
     eprintln!("wrote {} and {} SVGs", path.display(), inputs.len());
     Ok(())
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_target(false)
+        .try_init();
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime, String> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| format!("tokio runtime: {e}"))
+}
+
+/// Resolves on SIGTERM or Ctrl-C.
+async fn terminate() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+    tracing::info!("shutdown signal: draining");
+}
+
+fn run_serve(
+    config: Option<&Path>,
+    listen: Option<String>,
+    workers: Option<usize>,
+) -> Result<(), String> {
+    init_tracing();
+    let mut config = crate::service::ServiceConfig::load(config)?;
+    if let Some(l) = listen {
+        config.listen = l;
+    }
+    if let Some(w) = workers {
+        config.pool.workers = w;
+    }
+    config.profiles()?;
+    runtime()?.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(&config.listen)
+            .await
+            .map_err(|e| format!("listen {}: {e}", config.listen))?;
+        crate::service::run(listener, config, terminate()).await
+    })
+}
+
+fn parse_codec(s: &str) -> Result<crate::cloud::wire::Codec, String> {
+    use crate::cloud::wire::Codec;
+    match s {
+        "none" => Ok(Codec::None),
+        "zstd" => Ok(Codec::Zstd),
+        "lz4" => Ok(Codec::Lz4),
+        other => Err(format!("--codec {other:?}: not one of none, zstd, lz4")),
+    }
+}
+
+fn run_call(args: CallArgs) -> Result<(), String> {
+    use crate::service::{client, proto};
+    let codec = parse_codec(&args.codec)?;
+    let (cloud, true_pose) = match (&args.cloud, &args.synthetic) {
+        (Some(p), None) => (read_cloud(p).map_err(|e| e.to_string())?, None),
+        (None, Some(name)) => {
+            let shape = Shape::builtin(name).ok_or_else(|| {
+                format!(
+                    "--synthetic {name:?}: not one of {}",
+                    Shape::BUILTIN.join(", ")
+                )
+            })?;
+            let v = sim::tabletop_view(shape, 0.0, 0.7, 30f64.to_radians(), 0.0, &Camera::kinect());
+            (v.cloud, Some(v.world_from_sensor))
+        }
+        _ => return Err("give a cloud file or --synthetic OBJECT (not both)".into()),
+    };
+    let pose = match &args.world_from_sensor {
+        Some(s) => Some(parse_pose(s)?),
+        None => true_pose.filter(|_| args.joints.is_none()),
+    };
+    let names: Vec<String>;
+    let joints = match &args.joints {
+        Some(q) => {
+            let robot = crate::robot::RobotProfile::builtin_ur5();
+            names = robot
+                .chain
+                .as_ref()
+                .map(|c| c.joint_names().map(String::from).collect())
+                .unwrap_or_default();
+            if q.len() != names.len() {
+                return Err(format!(
+                    "--joints: {} values, the UR5 has {} joints ({})",
+                    q.len(),
+                    names.len(),
+                    names.join(", ")
+                ));
+            }
+            Some((names.as_slice(), q.as_slice()))
+        }
+        None => None,
+    };
+    let req = client::plan_request(
+        &args.robot,
+        &cloud,
+        args.encoding,
+        codec,
+        joints,
+        pose.as_ref(),
+        "graspd-call",
+    )?;
+    eprintln!(
+        "sending {} bytes of cloud ({:?}, {})",
+        client::body_bytes(&req),
+        args.encoding,
+        args.codec
+    );
+    if args.http {
+        let body =
+            serde_json::to_vec(&client::plan_request_json(&req)).map_err(|e| e.to_string())?;
+        let timeout = args.timeout_ms.map(|t| t.to_string());
+        let mut headers = vec![("content-type", "application/json")];
+        if let Some(t) = &timeout {
+            headers.push((crate::service::http::TIMEOUT_HEADER, t.as_str()));
+        }
+        let (status, _, body) =
+            client::http_request(&args.addr, "POST", "/v1/plan", &headers, &body)
+                .map_err(|e| format!("{}: {e}", args.addr))?;
+        println!("{}", String::from_utf8_lossy(&body));
+        return if status == 200 {
+            Ok(())
+        } else {
+            Err(format!("HTTP {status}"))
+        };
+    }
+    runtime()?.block_on(async move {
+        let mut c = proto::grasp_planner_client::GraspPlannerClient::connect(format!(
+            "http://{}",
+            args.addr
+        ))
+        .await
+        .map_err(|e| format!("{}: {e}", args.addr))?
+        .max_decoding_message_size(64 << 20)
+        .max_encoding_message_size(64 << 20);
+        let mut request = tonic::Request::new(req);
+        if let Some(t) = args.timeout_ms {
+            request.set_timeout(std::time::Duration::from_millis(t));
+        }
+        let resp = c
+            .plan(request)
+            .await
+            .map_err(|s| format!("{:?}: {}", s.code(), s.message()))?
+            .into_inner();
+        println!("{resp:#?}");
+        Ok(())
+    })
 }

@@ -7,5 +7,6 @@ pub mod cli;
 pub mod cloud;
 pub mod planner;
 pub mod robot;
+pub mod service;
 pub mod sim;
 pub mod svg;

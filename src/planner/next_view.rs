@@ -27,6 +27,16 @@ pub enum Rule {
     Perpendicular,
 }
 
+impl Rule {
+    /// The name used in JSON and the proto.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Tangent => "tangent",
+            Self::Perpendicular => "perpendicular",
+        }
+    }
+}
+
 /// Why the current view gave no grasp.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -37,6 +47,17 @@ pub enum Trigger {
     ZoneShorterThanHand,
     /// Stage G: every window failed |Z1 − Z2| < Z_max.
     XozFailed,
+}
+
+impl Trigger {
+    /// The name used in JSON and the proto.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::NoGraspableRow => "no_graspable_row",
+            Self::ZoneShorterThanHand => "zone_shorter_than_hand",
+            Self::XozFailed => "xoz_failed",
+        }
+    }
 }
 
 /// The next sensor pose and how it was chosen.

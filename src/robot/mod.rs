@@ -10,7 +10,7 @@ mod urdf;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
-pub use urdf::load_urdf;
+pub use urdf::{chain_from_str, load_urdf, UrdfError};
 
 use crate::planner::PlannerConfig;
 

@@ -1,0 +1,302 @@
+//! Building requests on the client side: a cloud in one of the wire
+//! encodings, with joints or a pose. Used by `graspd call`, the tests and the
+//! benchmarks, so that they send exactly what a robot PC would.
+
+use nalgebra::Isometry3;
+
+use super::proto;
+use crate::cloud::wire::{self, Codec};
+use crate::cloud::PointCloud;
+
+/// How to put a cloud on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Encoding {
+    /// PointCloud2 with FLOAT32 x, y, z (12 bytes a point).
+    Float32,
+    /// int16 x, y, z at 1 mm (6 bytes a point).
+    Quantized,
+    /// 16UC1 depth in mm with the camera's K (2 bytes a pixel; organized clouds).
+    Depth,
+}
+
+pub fn codec_to_proto(c: Codec) -> i32 {
+    match c {
+        Codec::None => proto::Codec::None as i32,
+        Codec::Zstd => proto::Codec::Zstd as i32,
+        Codec::Lz4 => proto::Codec::Lz4 as i32,
+    }
+}
+
+/// Pinhole intrinsics of an organized optical-frame cloud, by least squares
+/// of u on x/z and v on y/z. `None` when the cloud is not organized or too
+/// sparse.
+pub fn estimate_intrinsics(cloud: &PointCloud) -> Option<[f64; 9]> {
+    if !cloud.is_organized() {
+        return None;
+    }
+    let fit = |axis: usize| -> Option<(f64, f64)> {
+        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (i, p) in cloud.points.iter().enumerate().step_by(7) {
+            if !crate::cloud::is_finite(p) || p[2] <= 0.0 {
+                continue;
+            }
+            let t = (p[axis] / p[2]) as f64;
+            let pix = if axis == 0 {
+                i % cloud.width
+            } else {
+                i / cloud.width
+            } as f64;
+            n += 1.0;
+            sx += t;
+            sy += pix;
+            sxx += t * t;
+            sxy += t * pix;
+        }
+        let den = n * sxx - sx * sx;
+        if n < 100.0 || den.abs() < 1e-12 {
+            return None;
+        }
+        let f = (n * sxy - sx * sy) / den;
+        Some((f, (sy - f * sx) / n))
+    };
+    let (fx, cx) = fit(0)?;
+    let (fy, cy) = fit(1)?;
+    Some([fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0])
+}
+
+/// A `PlanRequest` for `cloud` (optical frame) in `encoding` with `codec`.
+pub fn plan_request(
+    robot_id: &str,
+    cloud: &PointCloud,
+    encoding: Encoding,
+    codec: Codec,
+    joints: Option<(&[String], &[f64])>,
+    world_from_sensor: Option<&Isometry3<f64>>,
+    request_id: &str,
+) -> Result<proto::PlanRequest, String> {
+    use proto::plan_request::{Cloud, SensorPose};
+    let body = match encoding {
+        Encoding::Float32 => {
+            let (data, point_step, row_step) = wire::encode_xyz_f32(cloud, codec);
+            let fields = ["x", "y", "z"]
+                .iter()
+                .enumerate()
+                .map(|(k, n)| proto::PointField {
+                    name: n.to_string(),
+                    offset: 4 * k as u32,
+                    datatype: wire::datatype::FLOAT32,
+                    count: 1,
+                })
+                .collect();
+            Cloud::PointCloud(proto::PointCloud2 {
+                height: cloud.height as u32,
+                width: cloud.width as u32,
+                fields,
+                is_bigendian: false,
+                point_step,
+                row_step,
+                data,
+                is_dense: false,
+                codec: codec_to_proto(codec),
+            })
+        }
+        Encoding::Quantized => Cloud::Quantized(proto::QuantizedCloud {
+            height: cloud.height as u32,
+            width: cloud.width as u32,
+            scale_m: 0.001,
+            origin: Some(proto::Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            }),
+            data: wire::encode_quantized(cloud, 0.001, [0.0; 3], codec),
+            codec: codec_to_proto(codec),
+        }),
+        Encoding::Depth => {
+            let k = estimate_intrinsics(cloud)
+                .ok_or("depth encoding needs an organized camera cloud")?;
+            Cloud::Depth(proto::DepthImage {
+                width: cloud.width as u32,
+                height: cloud.height as u32,
+                encoding: "16UC1".into(),
+                is_bigendian: false,
+                step: 2 * cloud.width as u32,
+                data: wire::encode_depth_u16(cloud, codec),
+                codec: codec_to_proto(codec),
+                camera_info: Some(proto::CameraInfo {
+                    k: k.to_vec(),
+                    distortion_model: "plumb_bob".into(),
+                    d: vec![0.0; 5],
+                }),
+            })
+        }
+    };
+    let sensor_pose = match (joints, world_from_sensor) {
+        (Some((names, positions)), None) => SensorPose::JointState(proto::JointState {
+            name: names.to_vec(),
+            position: positions.to_vec(),
+        }),
+        (None, Some(p)) => {
+            let pose = crate::planner::Pose::from(p);
+            SensorPose::WorldFromSensor(proto::Pose {
+                position: Some(proto::Vector3 {
+                    x: pose.position[0],
+                    y: pose.position[1],
+                    z: pose.position[2],
+                }),
+                orientation: Some(proto::Quaternion {
+                    x: pose.orientation[0],
+                    y: pose.orientation[1],
+                    z: pose.orientation[2],
+                    w: pose.orientation[3],
+                }),
+            })
+        }
+        _ => return Err("give joints or world_from_sensor (one of them)".into()),
+    };
+    Ok(proto::PlanRequest {
+        robot_id: robot_id.into(),
+        cloud: Some(body),
+        sensor_pose: Some(sensor_pose),
+        request_id: request_id.into(),
+    })
+}
+
+/// The wire size of a request's cloud body [bytes].
+pub fn body_bytes(req: &proto::PlanRequest) -> usize {
+    use proto::plan_request::Cloud;
+    match &req.cloud {
+        Some(Cloud::PointCloud(p)) => p.data.len(),
+        Some(Cloud::Quantized(q)) => q.data.len(),
+        Some(Cloud::Depth(d)) => d.data.len(),
+        None => 0,
+    }
+}
+
+/// An HTTP answer: status, headers (lower-case names), body.
+pub type HttpAnswer = (u16, Vec<(String, String)>, Vec<u8>);
+
+/// A minimal blocking HTTP/1.1 exchange (for `graspd call --http` and tests):
+/// sends one request with `Connection: close` and reads the whole answer.
+/// Returns the status code, the headers (lower-case names) and the body.
+pub fn http_request(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+) -> std::io::Result<HttpAnswer> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr)?;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
+    let mut head = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
+    for (k, v) in headers {
+        head += &format!("{k}: {v}\r\n");
+    }
+    head += "\r\n";
+    s.write_all(head.as_bytes())?;
+    s.write_all(body)?;
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw)?;
+    let split = raw
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .ok_or_else(|| std::io::Error::other("no end of headers"))?;
+    let text = String::from_utf8_lossy(&raw[..split]).into_owned();
+    let mut lines = text.split("\r\n");
+    let status: u16 = lines
+        .next()
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|c| c.parse().ok())
+        .ok_or_else(|| std::io::Error::other("bad status line"))?;
+    let hs: Vec<(String, String)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
+        .collect();
+    let mut body = raw[split + 4..].to_vec();
+    if hs
+        .iter()
+        .any(|(k, v)| k == "transfer-encoding" && v.contains("chunked"))
+    {
+        body = dechunk(&body).ok_or_else(|| std::io::Error::other("bad chunked body"))?;
+    }
+    Ok((status, hs, body))
+}
+
+fn dechunk(mut b: &[u8]) -> Option<Vec<u8>> {
+    let mut out = Vec::new();
+    loop {
+        let line_end = b.windows(2).position(|w| w == b"\r\n")?;
+        let size = usize::from_str_radix(
+            std::str::from_utf8(&b[..line_end])
+                .ok()?
+                .split(';')
+                .next()?
+                .trim(),
+            16,
+        )
+        .ok()?;
+        b = &b[line_end + 2..];
+        if size == 0 {
+            return Some(out);
+        }
+        out.extend_from_slice(b.get(..size)?);
+        b = b.get(size + 2..)?;
+    }
+}
+
+/// The JSON form of a request for `POST /v1/plan` (bytes as base64).
+pub fn plan_request_json(req: &proto::PlanRequest) -> serde_json::Value {
+    use base64::Engine;
+    use proto::plan_request::{Cloud, SensorPose};
+    let b64 = |d: &[u8]| base64::engine::general_purpose::STANDARD.encode(d);
+    let codec = |c: i32| match proto::Codec::try_from(c) {
+        Ok(proto::Codec::Zstd) => "zstd",
+        Ok(proto::Codec::Lz4) => "lz4",
+        _ => "none",
+    };
+    let v3 = |v: &Option<proto::Vector3>| {
+        v.as_ref()
+            .map(|v| serde_json::json!({"x": v.x, "y": v.y, "z": v.z}))
+    };
+    let mut j = serde_json::json!({ "robot_id": req.robot_id, "request_id": req.request_id });
+    match &req.cloud {
+        Some(Cloud::PointCloud(p)) => {
+            j["point_cloud"] = serde_json::json!({
+                "height": p.height, "width": p.width, "is_bigendian": p.is_bigendian, "point_step": p.point_step,
+                "row_step": p.row_step, "is_dense": p.is_dense, "codec": codec(p.codec), "data": b64(&p.data),
+                "fields": p.fields.iter().map(|f| serde_json::json!({"name": f.name, "offset": f.offset, "datatype": f.datatype, "count": f.count})).collect::<Vec<_>>(),
+            })
+        }
+        Some(Cloud::Quantized(q)) => {
+            j["quantized"] = serde_json::json!({
+                "height": q.height, "width": q.width, "scale_m": q.scale_m, "origin": v3(&q.origin),
+                "codec": codec(q.codec), "data": b64(&q.data),
+            })
+        }
+        Some(Cloud::Depth(d)) => {
+            j["depth"] = serde_json::json!({
+                "width": d.width, "height": d.height, "encoding": d.encoding, "is_bigendian": d.is_bigendian, "step": d.step,
+                "codec": codec(d.codec), "data": b64(&d.data),
+                "camera_info": d.camera_info.as_ref().map(|c| serde_json::json!({"k": c.k, "distortion_model": c.distortion_model, "d": c.d})),
+            })
+        }
+        None => {}
+    }
+    match &req.sensor_pose {
+        Some(SensorPose::JointState(js)) => {
+            j["joint_state"] = serde_json::json!({"name": js.name, "position": js.position})
+        }
+        Some(SensorPose::WorldFromSensor(p)) => {
+            j["world_from_sensor"] = serde_json::json!({
+                "position": v3(&p.position),
+                "orientation": p.orientation.as_ref().map(|q| serde_json::json!({"x": q.x, "y": q.y, "z": q.z, "w": q.w})),
+            })
+        }
+        None => {}
+    }
+    j
+}

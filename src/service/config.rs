@@ -1,0 +1,343 @@
+//! `ServiceConfig`: the server's settings and its robot profiles. Read from a
+//! TOML file (unknown keys refused), then `GRASPD_*` environment variables,
+//! then command-line flags; validated at start with errors naming the key.
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+use crate::cloud::wire::Limits;
+use crate::planner::PlannerConfig;
+use crate::robot::{self, RobotProfile};
+
+/// The whole server configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServiceConfig {
+    /// Address to listen on (gRPC and HTTP share it).
+    pub listen: String,
+    pub pool: PoolConfig,
+    pub limits: LimitsConfig,
+    /// Robot profiles. Empty: the built-in UR5 (`id = "ur5"`).
+    pub robots: Vec<RobotConfig>,
+    /// Testing only: a request whose `request_id` equals this panics inside
+    /// the planner, to exercise panic isolation. Never set in production.
+    pub fault_injection_panic_request_id: Option<String>,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        Self {
+            listen: "127.0.0.1:50051".into(),
+            pool: PoolConfig::default(),
+            limits: LimitsConfig::default(),
+            robots: Vec::new(),
+            fault_injection_panic_request_id: None,
+        }
+    }
+}
+
+/// The worker pool and admission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PoolConfig {
+    /// Planner threads; 0 = one per core.
+    pub workers: usize,
+    /// Requests that may wait for a worker, over all robots.
+    pub queue_capacity: usize,
+    /// Requests one robot may have admitted (waiting or running).
+    pub per_robot_limit: usize,
+    /// Retry-After sent with an overload refusal [s].
+    pub retry_after_s: u32,
+}
+
+impl Default for PoolConfig {
+    fn default() -> Self {
+        Self {
+            workers: 0,
+            queue_capacity: 32,
+            per_robot_limit: 8,
+            retry_after_s: 1,
+        }
+    }
+}
+
+/// Request size limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// Largest request message, compressed, as received [bytes].
+    pub max_message_bytes: usize,
+    /// Largest decompressed cloud body [bytes].
+    pub max_decompressed_bytes: usize,
+    /// Most points (or pixels) in one cloud.
+    pub max_points: usize,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        let l = Limits::default();
+        Self {
+            max_message_bytes: 16 << 20,
+            max_decompressed_bytes: l.max_decompressed_bytes,
+            max_points: l.max_points,
+        }
+    }
+}
+
+/// A pose in a config file: position [m] and quaternion `[x, y, z, w]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseConfig {
+    pub position: [f64; 3],
+    pub orientation: [f64; 4],
+}
+
+impl PoseConfig {
+    fn to_isometry(&self, key: &str) -> Result<Isometry3<f64>, String> {
+        let [x, y, z, w] = self.orientation;
+        let q = Quaternion::new(w, x, y, z);
+        if self
+            .position
+            .iter()
+            .chain(&self.orientation)
+            .any(|v| !v.is_finite())
+            || (q.norm() - 1.0).abs() > 1e-3
+        {
+            return Err(format!(
+                "{key}: position must be finite and orientation a unit quaternion [x, y, z, w]"
+            ));
+        }
+        Ok(Isometry3::from_parts(
+            Translation3::new(self.position[0], self.position[1], self.position[2]),
+            UnitQuaternion::from_quaternion(q),
+        ))
+    }
+}
+
+/// One robot profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    pub id: String,
+    /// URDF file; `"builtin:ur5"` for the compiled-in UR5; absent for a robot
+    /// without one (requests then give `world_from_sensor`).
+    #[serde(default)]
+    pub urdf: Option<String>,
+    #[serde(default = "default_base")]
+    pub base_link: String,
+    #[serde(default = "default_flange")]
+    pub flange_link: String,
+    /// The hand–eye transform. Give this or `camera_link`.
+    #[serde(default)]
+    pub flange_from_sensor: Option<PoseConfig>,
+    /// A link in the URDF whose frame is the sensor's optical frame.
+    #[serde(default)]
+    pub camera_link: Option<String>,
+    /// Planner overrides for this robot (gripper included).
+    #[serde(default)]
+    pub planner: PlannerConfig,
+}
+
+fn default_base() -> String {
+    "base".into()
+}
+fn default_flange() -> String {
+    "tool0".into()
+}
+
+impl RobotConfig {
+    /// Loads the profile (parses the URDF once).
+    pub fn load(&self, index: usize) -> Result<RobotProfile, String> {
+        let key = format!("robots[{index}]");
+        if self.id.is_empty() || self.id.len() > 128 {
+            return Err(format!("{key}.id: must be 1–128 characters"));
+        }
+        self.planner
+            .validate()
+            .map_err(|e| format!("{key}.planner.{e}"))?;
+        let text = match self.urdf.as_deref() {
+            None => None,
+            Some("builtin:ur5") => {
+                Some((robot::UR5_URDF.to_string(), "built-in ur5.urdf".to_string()))
+            }
+            Some(path) => Some((
+                std::fs::read_to_string(path).map_err(|e| format!("{key}.urdf: {path}: {e}"))?,
+                path.to_string(),
+            )),
+        };
+        let chain = match &text {
+            Some((t, name)) => Some(
+                robot::chain_from_str(t, &self.base_link, &self.flange_link, name)
+                    .map_err(|e| format!("{key}.urdf: {e}"))?,
+            ),
+            None => None,
+        };
+        let flange_from_sensor = match (&self.flange_from_sensor, &self.camera_link, &text) {
+            (Some(p), None, _) => p.to_isometry(&format!("{key}.flange_from_sensor"))?,
+            (None, Some(cam), Some((t, name))) => {
+                let c = robot::chain_from_str(t, &self.flange_link, cam, name)
+                    .map_err(|e| format!("{key}.camera_link: {e}"))?;
+                if c.joint_names().next().is_some() {
+                    return Err(format!(
+                        "{key}.camera_link: {cam:?} must hang from {:?} by fixed joints",
+                        self.flange_link
+                    ));
+                }
+                c.forward(&[])
+            }
+            (None, Some(_), None) => return Err(format!("{key}.camera_link: needs a urdf")),
+            (Some(_), Some(_), _) => {
+                return Err(format!(
+                    "{key}: give flange_from_sensor or camera_link, not both"
+                ))
+            }
+            (None, None, _) => {
+                return Err(format!(
+                    "{key}: flange_from_sensor or camera_link is required"
+                ))
+            }
+        };
+        Ok(RobotProfile {
+            id: self.id.clone(),
+            chain,
+            flange_from_sensor,
+            planner: self.planner.clone(),
+        })
+    }
+}
+
+impl ServiceConfig {
+    /// File (if any), then environment, then the given overrides.
+    pub fn load(file: Option<&std::path::Path>) -> Result<Self, String> {
+        let mut config = match file {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?
+            }
+            None => Self::default(),
+        };
+        config.apply_env(|k| std::env::var(k).ok())?;
+        Ok(config)
+    }
+
+    /// Applies `GRASPD_LISTEN`, `GRASPD_WORKERS`, `GRASPD_QUEUE_CAPACITY`,
+    /// `GRASPD_PER_ROBOT_LIMIT`, `GRASPD_MAX_MESSAGE_BYTES`.
+    pub fn apply_env(&mut self, get: impl Fn(&str) -> Option<String>) -> Result<(), String> {
+        fn num(key: &str, v: String) -> Result<usize, String> {
+            v.trim()
+                .parse()
+                .map_err(|_| format!("{key}: {v:?} is not a whole number"))
+        }
+        if let Some(v) = get("GRASPD_LISTEN") {
+            self.listen = v;
+        }
+        if let Some(v) = get("GRASPD_WORKERS") {
+            self.pool.workers = num("GRASPD_WORKERS", v)?;
+        }
+        if let Some(v) = get("GRASPD_QUEUE_CAPACITY") {
+            self.pool.queue_capacity = num("GRASPD_QUEUE_CAPACITY", v)?;
+        }
+        if let Some(v) = get("GRASPD_PER_ROBOT_LIMIT") {
+            self.pool.per_robot_limit = num("GRASPD_PER_ROBOT_LIMIT", v)?;
+        }
+        if let Some(v) = get("GRASPD_MAX_MESSAGE_BYTES") {
+            self.limits.max_message_bytes = num("GRASPD_MAX_MESSAGE_BYTES", v)?;
+        }
+        Ok(())
+    }
+
+    /// Validates and loads every robot profile.
+    pub fn profiles(&self) -> Result<Vec<RobotProfile>, String> {
+        if self.pool.workers > 1024 {
+            return Err(format!(
+                "pool.workers = {}: at most 1024",
+                self.pool.workers
+            ));
+        }
+        if self.pool.per_robot_limit == 0 {
+            return Err("pool.per_robot_limit: must be at least 1".into());
+        }
+        if !(1024..=1 << 30).contains(&self.limits.max_message_bytes) {
+            return Err("limits.max_message_bytes: must be between 1 KiB and 1 GiB".into());
+        }
+        if !(1024..=1 << 32).contains(&self.limits.max_decompressed_bytes) {
+            return Err("limits.max_decompressed_bytes: must be between 1 KiB and 4 GiB".into());
+        }
+        if self.limits.max_points == 0 || self.limits.max_points > 100_000_000 {
+            return Err("limits.max_points: must be between 1 and 100,000,000".into());
+        }
+        if self.listen.parse::<std::net::SocketAddr>().is_err() {
+            return Err(format!(
+                "listen = {:?}: not an address like 127.0.0.1:50051",
+                self.listen
+            ));
+        }
+        if self.robots.is_empty() {
+            return Ok(vec![RobotProfile::builtin_ur5()]);
+        }
+        let mut out: Vec<RobotProfile> = Vec::new();
+        for (k, r) in self.robots.iter().enumerate() {
+            let p = r.load(k)?;
+            if out.iter().any(|o| o.id == p.id) {
+                return Err(format!("robots[{k}].id: {:?} is used twice", p.id));
+            }
+            out.push(p);
+        }
+        Ok(out)
+    }
+
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_points: self.limits.max_points,
+            max_decompressed_bytes: self.limits.max_decompressed_bytes,
+        }
+    }
+
+    /// Worker threads to start.
+    pub fn workers(&self) -> usize {
+        if self.pool.workers == 0 {
+            std::thread::available_parallelism().map_or(2, |n| n.get())
+        } else {
+            self.pool.workers
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_serves_the_builtin_ur5() {
+        let p = ServiceConfig::default().profiles().unwrap();
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].id, "ur5");
+    }
+
+    #[test]
+    fn robot_errors_name_the_key() {
+        let c: ServiceConfig = toml::from_str("[[robots]]\nid = \"arm\"\nurdf = \"builtin:ur5\"\nflange_link = \"tool9\"\nflange_from_sensor = { position = [0, 0, 0.1], orientation = [0, 0, 0, 1] }\n").unwrap();
+        let e = c.profiles().unwrap_err();
+        assert!(e.contains("robots[0].urdf") && e.contains("tool9"), "{e}");
+        let c: ServiceConfig =
+            toml::from_str("[[robots]]\nid = \"arm\"\nurdf = \"builtin:ur5\"\n").unwrap();
+        assert!(c
+            .profiles()
+            .unwrap_err()
+            .contains("flange_from_sensor or camera_link"));
+        assert!(toml::from_str::<ServiceConfig>("[pool]\nworkerz = 2\n").is_err());
+    }
+
+    #[test]
+    fn environment_overrides_the_file() {
+        let mut c = ServiceConfig::default();
+        c.apply_env(|k| (k == "GRASPD_WORKERS").then(|| "3".to_string()))
+            .unwrap();
+        assert_eq!(c.pool.workers, 3);
+        let e = c
+            .apply_env(|k| (k == "GRASPD_QUEUE_CAPACITY").then(|| "many".to_string()))
+            .unwrap_err();
+        assert!(e.contains("GRASPD_QUEUE_CAPACITY"));
+    }
+}

@@ -1,0 +1,119 @@
+//! The HTTP/JSON adapter: `POST /v1/plan` (JSON with base64 data, or
+//! `application/x-protobuf`), `GET /v1/robots`, `/healthz`, `/readyz`.
+//! Decodes, calls [`core::plan`], encodes. Thin.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use axum::extract::State;
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::Router;
+use prost::Message;
+
+use super::core::{self, PlanRequest};
+use super::error::ServiceError;
+use super::proto;
+use super::AppState;
+
+const PROTOBUF: &str = "application/x-protobuf";
+
+/// The HTTP timeout header: the request's deadline in milliseconds.
+pub const TIMEOUT_HEADER: &str = "x-timeout-ms";
+
+pub fn router(state: Arc<AppState>) -> Router {
+    Router::new()
+        .route("/v1/plan", post(plan))
+        .route("/v1/robots", get(robots))
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/readyz", get(ready))
+        .with_state(state)
+}
+
+impl IntoResponse for ServiceError {
+    fn into_response(self) -> Response {
+        let (code, status) = self.codes();
+        let body = serde_json::json!({
+            "error": { "code": format!("{code:?}"), "status": status.as_u16(), "message": self.to_string() }
+        });
+        let mut resp = (status, axum::Json(body)).into_response();
+        if let Some(s) = self.retry_after_s() {
+            resp.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        resp
+    }
+}
+
+fn wants_protobuf(headers: &HeaderMap, name: header::HeaderName) -> bool {
+    headers
+        .get(name)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with(PROTOBUF))
+}
+
+async fn plan(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, ServiceError> {
+    let deadline = match headers.get(TIMEOUT_HEADER) {
+        None => None,
+        Some(v) => {
+            let ms: u64 = v
+                .to_str()
+                .ok()
+                .and_then(|s| s.trim().parse().ok())
+                .ok_or_else(|| {
+                    ServiceError::invalid(TIMEOUT_HEADER, "must be a whole number of milliseconds")
+                })?;
+            Some(Instant::now() + Duration::from_millis(ms))
+        }
+    };
+    let message = if wants_protobuf(&headers, header::CONTENT_TYPE) {
+        proto::PlanRequest::decode(body).map_err(|e| {
+            ServiceError::invalid("body", format!("not a grasp.v1.PlanRequest: {e}"))
+        })?
+    } else {
+        let json: super::json::PlanRequestJson = serde_json::from_slice(&body)
+            .map_err(|e| ServiceError::invalid("body", format!("JSON: {e}")))?;
+        proto::PlanRequest::try_from(json)?
+    };
+    let req = PlanRequest::try_from(message)?;
+    let reply = core::plan(&state, req, deadline).await?;
+    if wants_protobuf(&headers, header::ACCEPT) {
+        let bytes = proto::PlanResponse::from(&reply).encode_to_vec();
+        Ok(([(header::CONTENT_TYPE, PROTOBUF)], bytes).into_response())
+    } else {
+        Ok(axum::Json(reply).into_response())
+    }
+}
+
+async fn robots(State(state): State<Arc<AppState>>) -> Response {
+    let list: Vec<serde_json::Value> = state
+        .robots
+        .iter()
+        .map(|r| {
+            let p = core::robot_to_proto(r);
+            serde_json::json!({
+                "id": p.id,
+                "base_link": p.base_link,
+                "flange_link": p.flange_link,
+                "joints": p.joints.iter().map(|j| serde_json::json!({"name": j.name, "lower_rad": j.lower_rad, "upper_rad": j.upper_rad})).collect::<Vec<_>>(),
+                "flange_from_sensor": crate::planner::Pose::from(&r.flange_from_sensor),
+                "gripper": r.planner.gripper,
+            })
+        })
+        .collect();
+    axum::Json(serde_json::json!({ "robots": list })).into_response()
+}
+
+async fn ready(State(state): State<Arc<AppState>>) -> Response {
+    if state.ready() {
+        (StatusCode::OK, "ready\n").into_response()
+    } else {
+        (StatusCode::SERVICE_UNAVAILABLE, "not ready\n").into_response()
+    }
+}

@@ -1,0 +1,104 @@
+//! serde helpers for the HTTP/JSON form of the proto request messages:
+//! bytes as base64, codecs as names.
+
+/// `bytes` fields as standard base64 strings.
+pub mod base64 {
+    use base64::Engine;
+    use serde::{Deserialize, Deserializer};
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let s = String::deserialize(d)?;
+        base64::engine::general_purpose::STANDARD
+            .decode(s.as_bytes())
+            .map_err(|e| serde::de::Error::custom(format!("data is not base64: {e}")))
+    }
+}
+
+/// `Codec` fields as `"none"`, `"zstd"` or `"lz4"`.
+pub mod codec {
+    use serde::{Deserialize, Deserializer};
+
+    use crate::service::proto::Codec;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<i32, D::Error> {
+        let s = String::deserialize(d)?;
+        Ok(match s.to_ascii_lowercase().as_str() {
+            "" | "none" => Codec::None,
+            "zstd" => Codec::Zstd,
+            "lz4" => Codec::Lz4,
+            other => {
+                return Err(serde::de::Error::custom(format!(
+                    "codec {other:?} is not one of none, zstd, lz4"
+                )))
+            }
+        } as i32)
+    }
+}
+
+/// `POST /v1/plan` as JSON: the fields of `grasp.v1.PlanRequest`, with each
+/// oneof member as an optional top-level key (the proto3 JSON mapping's
+/// shape), bytes as base64 and codecs as names.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequestJson {
+    #[serde(default)]
+    pub robot_id: String,
+    #[serde(default)]
+    pub request_id: String,
+    pub point_cloud: Option<proto::PointCloud2>,
+    pub quantized: Option<proto::QuantizedCloud>,
+    pub depth: Option<proto::DepthImage>,
+    pub joint_state: Option<proto::JointState>,
+    pub world_from_sensor: Option<proto::Pose>,
+}
+
+use crate::service::error::ServiceError;
+use crate::service::proto;
+
+impl TryFrom<PlanRequestJson> for proto::PlanRequest {
+    type Error = ServiceError;
+
+    fn try_from(j: PlanRequestJson) -> Result<Self, ServiceError> {
+        use proto::plan_request::{Cloud, SensorPose};
+        let PlanRequestJson {
+            robot_id,
+            request_id,
+            point_cloud,
+            quantized,
+            depth,
+            joint_state,
+            world_from_sensor,
+        } = j;
+        let clouds = [
+            point_cloud.map(Cloud::PointCloud),
+            quantized.map(Cloud::Quantized),
+            depth.map(Cloud::Depth),
+        ];
+        let mut clouds = clouds.into_iter().flatten();
+        let cloud = clouds.next();
+        if clouds.next().is_some() {
+            return Err(ServiceError::invalid(
+                "cloud",
+                "give one of point_cloud, quantized, depth",
+            ));
+        }
+        let poses = [
+            joint_state.map(SensorPose::JointState),
+            world_from_sensor.map(SensorPose::WorldFromSensor),
+        ];
+        let mut poses = poses.into_iter().flatten();
+        let sensor_pose = poses.next();
+        if poses.next().is_some() {
+            return Err(ServiceError::invalid(
+                "sensor_pose",
+                "give one of joint_state, world_from_sensor",
+            ));
+        }
+        Ok(proto::PlanRequest {
+            robot_id,
+            cloud,
+            sensor_pose,
+            request_id,
+        })
+    }
+}

@@ -1,0 +1,118 @@
+//! graspd as a network service: gRPC (`grasp.v1.GraspPlanner`, health,
+//! reflection) and HTTP/JSON on one port. Adapters (`grpc`, `http`) are thin
+//! and call the same [`core::plan`]; planning runs on the bounded worker
+//! [`pool`]; errors map to codes in one place ([`error`]).
+
+pub mod client;
+pub mod config;
+pub mod core;
+pub mod error;
+pub mod grpc;
+pub mod http;
+pub mod json;
+pub mod pool;
+
+use std::future::Future;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+
+use crate::cloud::wire::Limits;
+use crate::planner::Plan;
+use crate::robot::RobotProfile;
+pub use config::ServiceConfig;
+use error::ServiceError;
+
+/// Generated protobuf and gRPC code for `grasp.v1`.
+#[allow(clippy::all, missing_docs)]
+pub mod proto {
+    tonic::include_proto!("grasp.v1");
+    /// The encoded descriptor set, for gRPC reflection.
+    pub const DESCRIPTOR: &[u8] = tonic::include_file_descriptor_set!("grasp_v1_descriptor");
+}
+
+/// What a pool job returns: the plan, the pose used, the decode time [ms].
+pub type JobOutput = (Plan, Isometry3<f64>, f64);
+
+/// Shared, read-only after start (plain data: profiles are parsed once).
+pub struct AppState {
+    pub robots: Vec<Arc<RobotProfile>>,
+    pub pool: pool::Pool<JobOutput>,
+    pub limits: Limits,
+    pub panic_request_id: Option<String>,
+    ready: AtomicBool,
+}
+
+impl AppState {
+    /// The profile for `id`, or `UnknownRobot`.
+    pub fn robot(&self, id: &str) -> Result<Arc<RobotProfile>, ServiceError> {
+        self.robots
+            .iter()
+            .find(|r| r.id == id)
+            .cloned()
+            .ok_or_else(|| ServiceError::UnknownRobot(id.to_string()))
+    }
+
+    /// Ready: profiles loaded and the pool running.
+    pub fn ready(&self) -> bool {
+        self.ready.load(Ordering::SeqCst)
+    }
+}
+
+/// Serves on `listener` until `shutdown` completes, then stops accepting,
+/// finishes the requests in flight and joins the pool.
+pub async fn run(
+    listener: tokio::net::TcpListener,
+    config: ServiceConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), String> {
+    let robots = config.profiles()?.into_iter().map(Arc::new).collect();
+    let state = Arc::new(AppState {
+        robots,
+        pool: pool::Pool::start(pool::PoolLimits {
+            workers: config.workers(),
+            queue_capacity: config.pool.queue_capacity,
+            per_robot_limit: config.pool.per_robot_limit,
+            retry_after_s: config.pool.retry_after_s,
+        }),
+        limits: config.limits(),
+        panic_request_id: config.fault_injection_panic_request_id.clone(),
+        ready: AtomicBool::new(false),
+    });
+    let max_message = config.limits.max_message_bytes;
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::DESCRIPTOR)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| format!("reflection: {e}"))?;
+    let planner = proto::grasp_planner_server::GraspPlannerServer::new(grpc::GrpcService {
+        state: Arc::clone(&state),
+    })
+    .max_decoding_message_size(max_message)
+    .max_encoding_message_size(max_message);
+    let app = tonic::service::Routes::new(planner)
+        .add_service(health_service)
+        .add_service(reflection)
+        .into_axum_router()
+        .merge(http::router(Arc::clone(&state)))
+        .layer(axum::extract::DefaultBodyLimit::max(max_message));
+    state.ready.store(true, Ordering::SeqCst);
+    let addr = listener.local_addr().map_err(|e| e.to_string())?;
+    tracing::info!(%addr, workers = config.workers(), "graspd serving gRPC and HTTP");
+    let served = axum::serve(listener, app)
+        .with_graceful_shutdown(shutdown)
+        .await;
+    state.ready.store(false, Ordering::SeqCst);
+    health
+        .set_not_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
+        .await;
+    let st = Arc::clone(&state);
+    let _ = tokio::task::spawn_blocking(move || st.pool.shutdown()).await;
+    tracing::info!("graspd stopped");
+    served.map_err(|e| format!("serve: {e}"))
+}

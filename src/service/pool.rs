@@ -1,0 +1,394 @@
+//! The worker pool: planning runs on N dedicated threads, never on the async
+//! reactor. [`Pool::submit`] is the one place a request is admitted: it is
+//! refused at once when the waiting queue is full or the robot already has
+//! its share in flight. Waiting jobs sit in one queue per robot, served
+//! round-robin, so one robot cannot starve the others.
+//!
+//! A job whose caller has gone (its receiver dropped) or whose deadline has
+//! passed is dropped without running when a worker reaches it. A panic in a
+//! job is caught: that caller gets `Internal`, and the thread keeps serving.
+
+use std::collections::{HashMap, VecDeque};
+use std::panic::AssertUnwindSafe;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use tokio::sync::oneshot;
+
+use super::error::ServiceError;
+
+/// Admission limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoolLimits {
+    pub workers: usize,
+    /// Jobs that may wait for a worker, over all robots.
+    pub queue_capacity: usize,
+    /// Jobs one robot may have admitted, waiting or running.
+    pub per_robot_limit: usize,
+    pub retry_after_s: u32,
+}
+
+/// What a job returns, with how long it waited for a worker.
+pub struct Done<T> {
+    pub value: T,
+    pub queue_wait: Duration,
+}
+
+type Work<T> = Box<dyn FnOnce() -> Result<T, ServiceError> + Send>;
+
+struct Job<T> {
+    robot: String,
+    deadline: Option<Instant>,
+    admitted: Instant,
+    work: Work<T>,
+    reply: oneshot::Sender<Result<Done<T>, ServiceError>>,
+}
+
+struct State<T> {
+    queues: HashMap<String, VecDeque<Job<T>>>,
+    /// Robots with waiting jobs, in service order.
+    turn: VecDeque<String>,
+    waiting: usize,
+    running: usize,
+    per_robot: HashMap<String, usize>,
+    closing: bool,
+}
+
+struct Shared<T> {
+    state: Mutex<State<T>>,
+    wake: Condvar,
+    limits: PoolLimits,
+}
+
+impl<T> Shared<T> {
+    fn lock(&self) -> MutexGuard<'_, State<T>> {
+        // A panic never happens while the lock is held (jobs run unlocked),
+        // so a poisoned lock still holds consistent counts.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// A fixed set of planner threads behind bounded, per-robot admission.
+pub struct Pool<T: Send + 'static> {
+    shared: Arc<Shared<T>>,
+    threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
+}
+
+/// Counts for readiness and metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PoolStats {
+    pub workers: usize,
+    pub waiting: usize,
+    pub running: usize,
+}
+
+impl<T: Send + 'static> Pool<T> {
+    /// Starts `limits.workers` threads.
+    pub fn start(limits: PoolLimits) -> Self {
+        let shared = Arc::new(Shared {
+            state: Mutex::new(State {
+                queues: HashMap::new(),
+                turn: VecDeque::new(),
+                waiting: 0,
+                running: 0,
+                per_robot: HashMap::new(),
+                closing: false,
+            }),
+            wake: Condvar::new(),
+            limits,
+        });
+        let threads = (0..limits.workers.max(1))
+            .map(|k| {
+                let shared = Arc::clone(&shared);
+                std::thread::Builder::new()
+                    .name(format!("graspd-plan-{k}"))
+                    .spawn(move || worker(&shared))
+                    .expect("spawning a planner thread")
+            })
+            .collect();
+        Self {
+            shared,
+            threads: Mutex::new(threads),
+        }
+    }
+
+    /// Admits `work` for `robot` or refuses at once. The receiver yields the
+    /// job's result; dropping it abandons the job (its slot frees when a
+    /// worker reaches it, without running it).
+    pub fn submit(
+        &self,
+        robot: &str,
+        deadline: Option<Instant>,
+        work: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
+    ) -> Result<oneshot::Receiver<Result<Done<T>, ServiceError>>, ServiceError> {
+        let limits = self.shared.limits;
+        let mut s = self.shared.lock();
+        if s.closing {
+            return Err(ServiceError::Unavailable);
+        }
+        let mine = s.per_robot.get(robot).copied().unwrap_or(0);
+        if mine >= limits.per_robot_limit {
+            return Err(ServiceError::Overloaded {
+                what: format!(
+                    "robot {robot:?} already has {mine} requests in flight (limit {})",
+                    limits.per_robot_limit
+                ),
+                retry_after_s: limits.retry_after_s,
+            });
+        }
+        // Waiting room: jobs beyond those an idle worker takes at once.
+        let idle = limits.workers.saturating_sub(s.running + s.waiting);
+        if idle == 0 && s.waiting >= limits.queue_capacity {
+            return Err(ServiceError::Overloaded {
+                what: format!(
+                    "{} requests are waiting (queue capacity {})",
+                    s.waiting, limits.queue_capacity
+                ),
+                retry_after_s: limits.retry_after_s,
+            });
+        }
+        let (tx, rx) = oneshot::channel();
+        let job = Job {
+            robot: robot.to_string(),
+            deadline,
+            admitted: Instant::now(),
+            work: Box::new(work),
+            reply: tx,
+        };
+        *s.per_robot.entry(robot.to_string()).or_insert(0) += 1;
+        let queue = s.queues.entry(robot.to_string()).or_default();
+        let was_empty = queue.is_empty();
+        queue.push_back(job);
+        if was_empty {
+            s.turn.push_back(robot.to_string());
+        }
+        s.waiting += 1;
+        drop(s);
+        self.shared.wake.notify_one();
+        Ok(rx)
+    }
+
+    pub fn stats(&self) -> PoolStats {
+        let s = self.shared.lock();
+        PoolStats {
+            workers: self.shared.limits.workers.max(1),
+            waiting: s.waiting,
+            running: s.running,
+        }
+    }
+
+    /// Refuses new jobs, lets the admitted ones finish, and joins the threads.
+    pub fn shutdown(&self) {
+        self.shared.lock().closing = true;
+        self.shared.wake.notify_all();
+        let threads = std::mem::take(&mut *self.threads.lock().unwrap_or_else(|e| e.into_inner()));
+        for t in threads {
+            let _ = t.join();
+        }
+    }
+}
+
+impl<T: Send + 'static> Drop for Pool<T> {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn next_job<T>(s: &mut State<T>) -> Option<Job<T>> {
+    let robot = s.turn.pop_front()?;
+    let queue = s.queues.get_mut(&robot)?;
+    let job = queue.pop_front()?;
+    if queue.is_empty() {
+        s.queues.remove(&robot);
+    } else {
+        s.turn.push_back(robot);
+    }
+    s.waiting -= 1;
+    s.running += 1;
+    Some(job)
+}
+
+fn worker<T>(shared: &Shared<T>) {
+    loop {
+        let job = {
+            let mut s = shared.lock();
+            loop {
+                if let Some(job) = next_job(&mut s) {
+                    break job;
+                }
+                if s.closing {
+                    return;
+                }
+                s = shared.wake.wait(s).unwrap_or_else(|e| e.into_inner());
+            }
+        };
+        let queue_wait = job.admitted.elapsed();
+        let robot = job.robot.clone();
+        if !job.reply.is_closed() {
+            let result = if job.deadline.is_some_and(|d| Instant::now() >= d) {
+                Err(ServiceError::DeadlineExceeded {
+                    stage: "waiting for a worker",
+                })
+            } else {
+                match std::panic::catch_unwind(AssertUnwindSafe(job.work)) {
+                    Ok(r) => r,
+                    Err(payload) => {
+                        let what = payload
+                            .downcast_ref::<&str>()
+                            .map(|s| s.to_string())
+                            .or_else(|| payload.downcast_ref::<String>().cloned())
+                            .unwrap_or_else(|| "panic".into());
+                        tracing::error!(robot = %robot, "planner panicked: {what}");
+                        Err(ServiceError::Internal(format!(
+                            "the planner failed on this request ({what})"
+                        )))
+                    }
+                }
+            };
+            let _ = job
+                .reply
+                .send(result.map(|value| Done { value, queue_wait }));
+        }
+        let mut s = shared.lock();
+        s.running -= 1;
+        if let Some(n) = s.per_robot.get_mut(&robot) {
+            *n -= 1;
+            if *n == 0 {
+                s.per_robot.remove(&robot);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn limits(workers: usize, queue: usize, per_robot: usize) -> PoolLimits {
+        PoolLimits {
+            workers,
+            queue_capacity: queue,
+            per_robot_limit: per_robot,
+            retry_after_s: 1,
+        }
+    }
+
+    #[test]
+    fn refuses_beyond_the_queue_and_serves_the_rest() {
+        let pool: Pool<usize> = Pool::start(limits(1, 2, 100));
+        let gate = Arc::new(std::sync::Barrier::new(2));
+        let g = Arc::clone(&gate);
+        let first = pool.submit("a", None, move || {
+            g.wait();
+            Ok(0)
+        });
+        let mut rxs = vec![first.unwrap()];
+        // Wait until the worker holds the first job.
+        while pool.stats().running == 0 {
+            std::thread::yield_now();
+        }
+        for k in 1..=2 {
+            rxs.push(pool.submit("a", None, move || Ok(k)).unwrap());
+        }
+        assert!(matches!(
+            pool.submit("a", None, || Ok(9)),
+            Err(ServiceError::Overloaded { .. })
+        ));
+        gate.wait();
+        let got: Vec<usize> = rxs
+            .into_iter()
+            .map(|rx| rx.blocking_recv().unwrap().unwrap().value)
+            .collect();
+        assert_eq!(got, vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn per_robot_limit_leaves_room_for_others() {
+        let pool: Pool<()> = Pool::start(limits(1, 10, 2));
+        let gate = Arc::new(std::sync::Barrier::new(2));
+        let g = Arc::clone(&gate);
+        let a1 = pool
+            .submit("a", None, move || {
+                g.wait();
+                Ok(())
+            })
+            .unwrap();
+        let a2 = pool.submit("a", None, || Ok(())).unwrap();
+        assert!(matches!(
+            pool.submit("a", None, || Ok(())),
+            Err(ServiceError::Overloaded { .. })
+        ));
+        let b = pool.submit("b", None, || Ok(())).unwrap();
+        gate.wait();
+        for rx in [a1, a2, b] {
+            rx.blocking_recv().unwrap().unwrap();
+        }
+    }
+
+    #[test]
+    fn a_panic_answers_internal_and_the_thread_survives() {
+        let pool: Pool<u8> = Pool::start(limits(1, 4, 4));
+        let rx = pool.submit("a", None, || panic!("boom")).unwrap();
+        assert!(
+            matches!(rx.blocking_recv().unwrap(), Err(ServiceError::Internal(m)) if m.contains("boom"))
+        );
+        let rx = pool.submit("a", None, || Ok(7)).unwrap();
+        assert_eq!(rx.blocking_recv().unwrap().unwrap().value, 7);
+    }
+
+    #[test]
+    fn expired_jobs_are_not_run() {
+        let pool: Pool<()> = Pool::start(limits(1, 4, 4));
+        let ran = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let r = Arc::clone(&ran);
+        let past = Instant::now() - Duration::from_millis(1);
+        let rx = pool
+            .submit("a", Some(past), move || {
+                r.store(true, std::sync::atomic::Ordering::SeqCst);
+                Ok(())
+            })
+            .unwrap();
+        assert!(matches!(
+            rx.blocking_recv().unwrap(),
+            Err(ServiceError::DeadlineExceeded { .. })
+        ));
+        assert!(!ran.load(std::sync::atomic::Ordering::SeqCst));
+    }
+
+    #[test]
+    fn round_robin_across_robots() {
+        let pool: Pool<String> = Pool::start(limits(1, 100, 100));
+        let gate = Arc::new(std::sync::Barrier::new(2));
+        let g = Arc::clone(&gate);
+        let hold = pool
+            .submit("z", None, move || {
+                g.wait();
+                Ok("z".into())
+            })
+            .unwrap();
+        while pool.stats().running == 0 {
+            std::thread::yield_now();
+        }
+        let order = Arc::new(Mutex::new(Vec::new()));
+        let mut rxs = Vec::new();
+        for (robot, n) in [("a", 4), ("b", 2)] {
+            for _ in 0..n {
+                let o = Arc::clone(&order);
+                let name = robot.to_string();
+                rxs.push(
+                    pool.submit(robot, None, move || {
+                        o.lock().unwrap().push(name.clone());
+                        Ok(name)
+                    })
+                    .unwrap(),
+                );
+            }
+        }
+        gate.wait();
+        hold.blocking_recv().unwrap().unwrap();
+        for rx in rxs {
+            rx.blocking_recv().unwrap().unwrap();
+        }
+        assert_eq!(*order.lock().unwrap(), vec!["a", "b", "a", "b", "a", "a"]);
+    }
+}
