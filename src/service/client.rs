@@ -197,10 +197,15 @@ pub fn http_request(
         head += &format!("{k}: {v}\r\n");
     }
     head += "\r\n";
-    s.write_all(head.as_bytes())?;
-    s.write_all(body)?;
+    // A server may answer (413, say) and close before the body is sent:
+    // a failed write still leaves its answer to read.
+    let sent = s.write_all(head.as_bytes()).and_then(|_| s.write_all(body));
     let mut raw = Vec::new();
-    s.read_to_end(&mut raw)?;
+    let read = s.read_to_end(&mut raw);
+    if raw.is_empty() {
+        sent?;
+        read?;
+    }
     let split = raw
         .windows(4)
         .position(|w| w == b"\r\n\r\n")

@@ -434,7 +434,11 @@ pub async fn plan(
             let left = d.saturating_duration_since(Instant::now());
             match tokio::time::timeout(left, rx).await {
                 Ok(r) => r,
-                Err(_) => return Err(ServiceError::DeadlineExceeded { stage: "planning" }),
+                Err(_) => {
+                    return Err(ServiceError::DeadlineExceeded {
+                        stage: "waiting for or running the planner",
+                    })
+                }
             }
         }
         None => rx.await,

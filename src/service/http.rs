@@ -29,6 +29,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/v1/robots", get(robots))
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/readyz", get(ready))
+        .route("/metrics", get(metrics))
         .with_state(state)
 }
 
@@ -116,4 +117,19 @@ async fn ready(State(state): State<Arc<AppState>>) -> Response {
     } else {
         (StatusCode::SERVICE_UNAVAILABLE, "not ready\n").into_response()
     }
+}
+
+/// Prometheus text exposition of the pool's gauges and counters.
+async fn metrics(State(state): State<Arc<AppState>>) -> Response {
+    let s = state.pool.stats();
+    let body = format!(
+        "# HELP graspd_workers Planner threads.\n# TYPE graspd_workers gauge\ngraspd_workers {}\n\
+         # HELP graspd_requests_waiting Requests waiting for a worker.\n# TYPE graspd_requests_waiting gauge\ngraspd_requests_waiting {}\n\
+         # HELP graspd_requests_running Requests being planned.\n# TYPE graspd_requests_running gauge\ngraspd_requests_running {}\n\
+         # HELP graspd_jobs_total Jobs by how they ended.\n# TYPE graspd_jobs_total counter\n\
+         graspd_jobs_total{{end=\"completed\"}} {}\ngraspd_jobs_total{{end=\"expired\"}} {}\n\
+         graspd_jobs_total{{end=\"abandoned\"}} {}\ngraspd_jobs_total{{end=\"panicked\"}} {}\n",
+        s.workers, s.waiting, s.running, s.completed, s.expired, s.abandoned, s.panicked
+    );
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body).into_response()
 }

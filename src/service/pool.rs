@@ -52,6 +52,10 @@ struct State<T> {
     running: usize,
     per_robot: HashMap<String, usize>,
     closing: bool,
+    completed: u64,
+    expired: u64,
+    abandoned: u64,
+    panicked: u64,
 }
 
 struct Shared<T> {
@@ -75,11 +79,19 @@ pub struct Pool<T: Send + 'static> {
 }
 
 /// Counts for readiness and metrics.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PoolStats {
     pub workers: usize,
     pub waiting: usize,
     pub running: usize,
+    /// Jobs run to an answer (including errors from the job itself).
+    pub completed: u64,
+    /// Jobs dropped unrun because their deadline passed while waiting.
+    pub expired: u64,
+    /// Jobs dropped unrun because their caller had gone.
+    pub abandoned: u64,
+    /// Jobs that panicked.
+    pub panicked: u64,
 }
 
 impl<T: Send + 'static> Pool<T> {
@@ -93,6 +105,10 @@ impl<T: Send + 'static> Pool<T> {
                 running: 0,
                 per_robot: HashMap::new(),
                 closing: false,
+                completed: 0,
+                expired: 0,
+                abandoned: 0,
+                panicked: 0,
             }),
             wake: Condvar::new(),
             limits,
@@ -174,6 +190,10 @@ impl<T: Send + 'static> Pool<T> {
             workers: self.shared.limits.workers.max(1),
             waiting: s.waiting,
             running: s.running,
+            completed: s.completed,
+            expired: s.expired,
+            abandoned: s.abandoned,
+            panicked: s.panicked,
         }
     }
 
@@ -224,32 +244,50 @@ fn worker<T>(shared: &Shared<T>) {
         };
         let queue_wait = job.admitted.elapsed();
         let robot = job.robot.clone();
-        if !job.reply.is_closed() {
-            let result = if job.deadline.is_some_and(|d| Instant::now() >= d) {
-                Err(ServiceError::DeadlineExceeded {
-                    stage: "waiting for a worker",
-                })
-            } else {
-                match std::panic::catch_unwind(AssertUnwindSafe(job.work)) {
-                    Ok(r) => r,
-                    Err(payload) => {
-                        let what = payload
-                            .downcast_ref::<&str>()
-                            .map(|s| s.to_string())
-                            .or_else(|| payload.downcast_ref::<String>().cloned())
-                            .unwrap_or_else(|| "panic".into());
-                        tracing::error!(robot = %robot, "planner panicked: {what}");
+        #[derive(PartialEq)]
+        enum End {
+            Completed,
+            Expired,
+            Abandoned,
+            Panicked,
+        }
+        let end = if job.deadline.is_some_and(|d| Instant::now() >= d) {
+            let _ = job.reply.send(Err(ServiceError::DeadlineExceeded {
+                stage: "waiting for a worker",
+            }));
+            End::Expired
+        } else if job.reply.is_closed() {
+            End::Abandoned
+        } else {
+            let (result, end) = match std::panic::catch_unwind(AssertUnwindSafe(job.work)) {
+                Ok(r) => (r, End::Completed),
+                Err(payload) => {
+                    let what = payload
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| payload.downcast_ref::<String>().cloned())
+                        .unwrap_or_else(|| "panic".into());
+                    tracing::error!(robot = %robot, "planner panicked: {what}");
+                    (
                         Err(ServiceError::Internal(format!(
                             "the planner failed on this request ({what})"
-                        )))
-                    }
+                        ))),
+                        End::Panicked,
+                    )
                 }
             };
             let _ = job
                 .reply
                 .send(result.map(|value| Done { value, queue_wait }));
-        }
+            end
+        };
         let mut s = shared.lock();
+        match end {
+            End::Completed => s.completed += 1,
+            End::Expired => s.expired += 1,
+            End::Abandoned => s.abandoned += 1,
+            End::Panicked => s.panicked += 1,
+        }
         s.running -= 1;
         if let Some(n) = s.per_robot.get_mut(&robot) {
             *n -= 1;

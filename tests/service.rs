@@ -1,0 +1,735 @@
+//! The service end to end: real servers on 127.0.0.1:0, real clients, shut
+//! down through the same `run(listener, config, shutdown)` path as SIGTERM.
+
+mod common;
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use graspd::cloud::wire::Codec;
+use graspd::cloud::PointCloud;
+use graspd::robot::RobotProfile;
+use graspd::service::client::{self, Encoding};
+use graspd::service::proto::{self, grasp_planner_client::GraspPlannerClient};
+use graspd::service::{self, ServiceConfig};
+use graspd::sim::{tabletop_view, Camera, Shape};
+use nalgebra::Isometry3;
+use tokio::sync::oneshot;
+
+struct Server {
+    addr: SocketAddr,
+    stop: Option<oneshot::Sender<()>>,
+    done: tokio::task::JoinHandle<Result<(), String>>,
+}
+
+impl Server {
+    async fn start(config: ServiceConfig) -> Self {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (tx, rx) = oneshot::channel::<()>();
+        let done = tokio::spawn(service::run(listener, config, async move {
+            let _ = rx.await;
+        }));
+        // Wait until it answers /readyz.
+        for _ in 0..200 {
+            let a = addr.to_string();
+            let ok = tokio::task::spawn_blocking(move || {
+                client::http_request(&a, "GET", "/readyz", &[], b"")
+                    .map(|r| r.0 == 200)
+                    .unwrap_or(false)
+            })
+            .await
+            .unwrap();
+            if ok {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        Self {
+            addr,
+            stop: Some(tx),
+            done,
+        }
+    }
+
+    async fn grpc(&self) -> GraspPlannerClient<tonic::transport::Channel> {
+        GraspPlannerClient::connect(format!("http://{}", self.addr))
+            .await
+            .unwrap()
+            .max_encoding_message_size(64 << 20)
+            .max_decoding_message_size(64 << 20)
+    }
+
+    async fn http(
+        &self,
+        method: &str,
+        path: &str,
+        headers: Vec<(&'static str, String)>,
+        body: Vec<u8>,
+    ) -> (u16, Vec<(String, String)>, Vec<u8>) {
+        let addr = self.addr.to_string();
+        let method = method.to_string();
+        let path = path.to_string();
+        tokio::task::spawn_blocking(move || {
+            let h: Vec<(&str, &str)> = headers.iter().map(|(k, v)| (*k, v.as_str())).collect();
+            client::http_request(&addr, &method, &path, &h, &body).unwrap()
+        })
+        .await
+        .unwrap()
+    }
+
+    async fn post_json(
+        &self,
+        req: &proto::PlanRequest,
+        extra: Vec<(&'static str, String)>,
+    ) -> (u16, Vec<(String, String)>, serde_json::Value) {
+        let mut headers = vec![("content-type", "application/json".to_string())];
+        headers.extend(extra);
+        let body = serde_json::to_vec(&client::plan_request_json(req)).unwrap();
+        let (status, h, b) = self.http("POST", "/v1/plan", headers, body).await;
+        (
+            status,
+            h,
+            serde_json::from_slice(&b).unwrap_or(serde_json::Value::Null),
+        )
+    }
+
+    async fn stop(mut self) {
+        let _ = self.stop.take().unwrap().send(());
+        self.done.await.unwrap().unwrap();
+    }
+}
+
+fn scene(object: &str) -> (PointCloud, Isometry3<f64>) {
+    let v = tabletop_view(
+        Shape::builtin(object).unwrap(),
+        0.0,
+        0.7,
+        30f64.to_radians(),
+        0.0,
+        &Camera::kinect_scaled(2),
+    );
+    (v.cloud, v.world_from_sensor)
+}
+
+fn posed(object: &str, encoding: Encoding, codec: Codec, id: &str) -> proto::PlanRequest {
+    let (cloud, pose) = scene(object);
+    client::plan_request("ur5", &cloud, encoding, codec, None, Some(&pose), id).unwrap()
+}
+
+fn ur5_joint_names() -> Vec<String> {
+    RobotProfile::builtin_ur5()
+        .chain
+        .unwrap()
+        .joint_names()
+        .map(String::from)
+        .collect()
+}
+
+fn with_joints(cloud: &PointCloud, q: &[f64], encoding: Encoding) -> proto::PlanRequest {
+    let names = ur5_joint_names();
+    client::plan_request(
+        "ur5",
+        cloud,
+        encoding,
+        Codec::Zstd,
+        Some((&names, q)),
+        None,
+        "joints",
+    )
+    .unwrap()
+}
+
+fn small_config() -> ServiceConfig {
+    let mut c = ServiceConfig::default();
+    c.pool.workers = 2;
+    c
+}
+
+fn field<'a>(v: &'a serde_json::Value, path: &str) -> &'a serde_json::Value {
+    path.split('.').fold(v, |v, k| &v[k])
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn grpc_and_http_give_the_same_answer() {
+    let server = Server::start(small_config()).await;
+    let mut grpc = server.grpc().await;
+    for (object, encoding, codec) in [
+        ("bottle", Encoding::Float32, Codec::None),
+        ("can", Encoding::Quantized, Codec::Zstd),
+        ("box", Encoding::Depth, Codec::Lz4),
+    ] {
+        let req = posed(object, encoding, codec, object);
+        let g = grpc.plan(req.clone()).await.unwrap().into_inner();
+        let (status, _, h) = server.post_json(&req, vec![]).await;
+        assert_eq!(status, 200, "{h}");
+        let outcome =
+            ["unspecified", "grasp", "next_view", "no_object", "no_grasp"][g.outcome as usize];
+        assert_eq!(h["outcome"], outcome, "{object}");
+        assert_eq!(h["reason"].as_str().unwrap(), g.reason, "{object}");
+        assert_eq!(h["request_id"], object);
+        if let Some(grasp) = &g.grasp {
+            let p = grasp.pose.as_ref().unwrap().position.as_ref().unwrap();
+            let hp: Vec<f64> = h["grasp"]["position"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(hp, vec![p.x, p.y, p.z], "{object}: same grasp both ways");
+            assert_eq!(h["grasp"]["delta_rad"].as_f64().unwrap(), grasp.delta_rad);
+        }
+        if let Some(nv) = &g.next_view {
+            assert_eq!(h["next_view"]["rule"], nv.rule.as_str());
+            assert_eq!(h["next_view"]["beta_rad"].as_f64().unwrap(), nv.beta_rad);
+        }
+        // Protobuf over HTTP too.
+        use prost::Message;
+        let (status, headers, body) = server
+            .http(
+                "POST",
+                "/v1/plan",
+                vec![
+                    ("content-type", "application/x-protobuf".into()),
+                    ("accept", "application/x-protobuf".into()),
+                ],
+                req.encode_to_vec(),
+            )
+            .await;
+        assert_eq!(status, 200);
+        assert!(headers
+            .iter()
+            .any(|(k, v)| k == "content-type" && v == "application/x-protobuf"));
+        let p = proto::PlanResponse::decode(body.as_slice()).unwrap();
+        assert_eq!((p.outcome, p.reason), (g.outcome, g.reason.clone()));
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn real_clouds_with_joint_state_are_planned() {
+    let Some(path) = common::data_file("clouds/table_scene_mug_stereo_textured.pcd") else {
+        return;
+    };
+    let cloud = graspd::cloud::read_cloud(&path).unwrap();
+    let server = Server::start(small_config()).await;
+    let mut grpc = server.grpc().await;
+    let q = [0.0, -1.2, 1.4, -1.8, -1.57, 0.0];
+    for encoding in [Encoding::Float32, Encoding::Quantized] {
+        let r = grpc
+            .plan(with_joints(&cloud, &q, encoding))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_ne!(r.outcome, proto::Outcome::Unspecified as i32);
+        assert!(!r.reason.is_empty());
+        // The pose used is FK(q) · flange_from_sensor, in the base frame.
+        let expect = RobotProfile::builtin_ur5()
+            .world_from_sensor(&ur5_joint_names(), &q)
+            .unwrap();
+        let p = r.world_from_sensor.unwrap().position.unwrap();
+        assert!(
+            (p.x - expect.translation.x).abs() < 1e-12
+                && (p.z - expect.translation.z).abs() < 1e-12
+        );
+        let t = r.timings.unwrap();
+        assert!(t.total_ms >= t.plan_ms && t.plan_ms > 0.0);
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_inputs_get_their_codes_and_name_the_field() {
+    let mut config = small_config();
+    config.limits.max_message_bytes = 4 << 20;
+    let server = Server::start(config).await;
+    let mut grpc = server.grpc().await;
+    let good = posed("can", Encoding::Float32, Codec::None, "bad");
+    use proto::plan_request::{Cloud, SensorPose};
+    let mutate = |f: &dyn Fn(&mut proto::PlanRequest)| {
+        let mut r = good.clone();
+        f(&mut r);
+        r
+    };
+    fn cloud_of(r: &mut proto::PlanRequest) -> &mut proto::PointCloud2 {
+        match r.cloud.as_mut() {
+            Some(Cloud::PointCloud(p)) => p,
+            _ => panic!("the base request is a PointCloud2"),
+        }
+    }
+    let mut bomb = zstd::stream::write::Encoder::new(Vec::new(), 3).unwrap();
+    for _ in 0..64 {
+        std::io::Write::write_all(&mut bomb, &[0u8; 1 << 20]).unwrap();
+    }
+    let bomb = bomb.finish().unwrap();
+    let names = ur5_joint_names();
+    let cases: Vec<(&str, proto::PlanRequest, tonic::Code, u16, &str)> = vec![
+        (
+            "wrong data length",
+            mutate(&|r| cloud_of(r).data.truncate(1000)),
+            tonic::Code::InvalidArgument,
+            400,
+            "point_cloud.data",
+        ),
+        (
+            "unknown datatype",
+            mutate(&|r| cloud_of(r).fields[2].datatype = 11),
+            tonic::Code::InvalidArgument,
+            400,
+            "point_cloud.fields[2].datatype",
+        ),
+        (
+            "zstd bomb",
+            mutate(&|r| {
+                let c = cloud_of(r);
+                c.data = bomb.clone();
+                c.codec = proto::Codec::Zstd as i32;
+            }),
+            tonic::Code::InvalidArgument,
+            400,
+            "point_cloud.data",
+        ),
+        (
+            "NaN joint",
+            mutate(&|r| {
+                r.sensor_pose = Some(SensorPose::JointState(proto::JointState {
+                    name: names.clone(),
+                    position: vec![0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0],
+                }))
+            }),
+            tonic::Code::InvalidArgument,
+            400,
+            "joint_state",
+        ),
+        (
+            "unknown joint",
+            mutate(&|r| {
+                let mut n = names.clone();
+                n[3] = "wrist_9_joint".into();
+                r.sensor_pose = Some(SensorPose::JointState(proto::JointState {
+                    name: n,
+                    position: vec![0.0; 6],
+                }));
+            }),
+            tonic::Code::InvalidArgument,
+            400,
+            "wrist_9_joint",
+        ),
+        (
+            "unknown robot",
+            mutate(&|r| r.robot_id = "ur10".into()),
+            tonic::Code::NotFound,
+            404,
+            "ur10",
+        ),
+        (
+            "empty cloud",
+            mutate(&|r| {
+                let c = cloud_of(r);
+                c.width = 0;
+                c.row_step = 0;
+                c.data.clear();
+            }),
+            tonic::Code::InvalidArgument,
+            400,
+            "point_cloud",
+        ),
+        (
+            "no cloud",
+            mutate(&|r| r.cloud = None),
+            tonic::Code::InvalidArgument,
+            400,
+            "cloud",
+        ),
+    ];
+    for (name, req, code, http_status, needle) in cases {
+        let e = grpc.plan(req.clone()).await.expect_err(name);
+        assert_eq!(e.code(), code, "{name}: {}", e.message());
+        assert!(
+            e.message().contains(needle),
+            "{name}: {:?} should name {needle:?}",
+            e.message()
+        );
+        let (status, _, body) = server.post_json(&req, vec![]).await;
+        assert_eq!(status, http_status, "{name}: {body}");
+        let msg = field(&body, "error.message")
+            .as_str()
+            .unwrap_or_default()
+            .to_string();
+        // JSON has no NaN: the HTTP form of that case fails at the JSON layer, still a 400 naming the body.
+        assert!(msg.contains(needle) || name == "NaN joint", "{name}: {msg}");
+    }
+    // Oversized messages: refused, and the server keeps serving.
+    let mut big = good.clone();
+    cloud_of(&mut big).data = vec![0u8; 6 << 20];
+    let e = grpc.plan(big.clone()).await.expect_err("oversized");
+    assert!(
+        matches!(
+            e.code(),
+            tonic::Code::ResourceExhausted | tonic::Code::OutOfRange
+        ),
+        "{e:?}"
+    );
+    let (status, _, _) = server.post_json(&big, vec![]).await;
+    assert_eq!(status, 413);
+    assert!(grpc.plan(good.clone()).await.is_ok());
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn overload_refuses_some_and_answers_every_other_correctly() {
+    let mut config = ServiceConfig::default();
+    config.pool.workers = 1;
+    config.pool.queue_capacity = 2;
+    config.pool.per_robot_limit = 100;
+    let server = Server::start(config).await;
+    // Two objects with different answers (VGA, so each takes the single
+    // worker a few ms); each request carries its own id. Clients connect
+    // first, then all fire at once.
+    let objects = ["bottle", "box"];
+    let views: Vec<(PointCloud, Isometry3<f64>)> = objects
+        .iter()
+        .map(|o| {
+            let v = tabletop_view(
+                Shape::builtin(o).unwrap(),
+                0.0,
+                0.7,
+                30f64.to_radians(),
+                0.0,
+                &Camera::kinect(),
+            );
+            (v.cloud, v.world_from_sensor)
+        })
+        .collect();
+    let mut clients = Vec::new();
+    for k in 0..16 {
+        let (cloud, pose) = &views[k % 2];
+        let object = objects[k % 2];
+        let req = client::plan_request(
+            "ur5",
+            cloud,
+            Encoding::Quantized,
+            Codec::Zstd,
+            None,
+            Some(pose),
+            &format!("{object}-{k}"),
+        )
+        .unwrap();
+        clients.push((object, k, server.grpc().await, req));
+    }
+    // The single worker is busy with a big job while the burst arrives.
+    let big = big_request();
+    let busy = occupy_worker(&server, &big).await;
+    let start = std::sync::Arc::new(tokio::sync::Barrier::new(16));
+    let mut tasks = Vec::new();
+    for (object, k, mut c, req) in clients {
+        let start = std::sync::Arc::clone(&start);
+        tasks.push(tokio::spawn(async move {
+            start.wait().await;
+            (object, k, c.plan(req).await)
+        }));
+    }
+    let (mut ok, mut refused) = (0, 0);
+    for t in tasks {
+        let (object, k, r) = t.await.unwrap();
+        match r {
+            Ok(resp) => {
+                let resp = resp.into_inner();
+                ok += 1;
+                assert_eq!(
+                    resp.request_id,
+                    format!("{object}-{k}"),
+                    "answers are not swapped"
+                );
+                let expected = if object == "bottle" {
+                    proto::Outcome::Grasp
+                } else {
+                    proto::Outcome::NextView
+                };
+                assert_eq!(
+                    resp.outcome, expected as i32,
+                    "{object}-{k}: {}",
+                    resp.reason
+                );
+            }
+            Err(s) => {
+                assert_eq!(s.code(), tonic::Code::ResourceExhausted, "{s:?}");
+                assert!(s.metadata().get("retry-after").is_some());
+                refused += 1;
+            }
+        }
+    }
+    assert!(busy.await.unwrap().is_ok());
+    assert_eq!(ok + refused, 16, "none lost");
+    assert!(
+        refused > 0,
+        "more requests than queue + workers: some are refused"
+    );
+    assert!(ok >= 2, "the queue's two places are served ({ok})");
+    // HTTP shows 429 with Retry-After under the same overload.
+    let reqs: Vec<proto::PlanRequest> = (0..12)
+        .map(|k| {
+            client::plan_request(
+                "ur5",
+                &views[0].0,
+                Encoding::Quantized,
+                Codec::Zstd,
+                None,
+                Some(&views[0].1),
+                &format!("h{k}"),
+            )
+            .unwrap()
+        })
+        .collect();
+    let busy = occupy_worker(&server, &big).await;
+    let mut tasks = Vec::new();
+    for r in reqs {
+        let addr = server.addr.to_string();
+        let body = serde_json::to_vec(&client::plan_request_json(&r)).unwrap();
+        tasks.push(tokio::task::spawn_blocking(move || {
+            client::http_request(
+                &addr,
+                "POST",
+                "/v1/plan",
+                &[("content-type", "application/json")],
+                &body,
+            )
+            .unwrap()
+        }));
+    }
+    let mut saw_429 = false;
+    for t in tasks {
+        let (status, headers, _) = t.await.unwrap();
+        assert!(status == 200 || status == 429, "{status}");
+        if status == 429 {
+            saw_429 = true;
+            assert!(headers.iter().any(|(k, _)| k == "retry-after"));
+        }
+    }
+    assert!(saw_429);
+    assert!(busy.await.unwrap().is_ok());
+    server.stop().await;
+}
+
+/// A 1920×1440 request that keeps a worker busy for tens of ms.
+fn big_request() -> proto::PlanRequest {
+    let camera = Camera {
+        width: 1920,
+        height: 1440,
+        fx: 1575.0,
+        fy: 1575.0,
+        cx: 959.5,
+        cy: 719.5,
+        ..Camera::kinect()
+    };
+    let v = tabletop_view(
+        Shape::builtin("bottle").unwrap(),
+        0.0,
+        0.7,
+        0.5,
+        0.0,
+        &camera,
+    );
+    client::plan_request(
+        "ur5",
+        &v.cloud,
+        Encoding::Quantized,
+        Codec::Zstd,
+        None,
+        Some(&v.world_from_sensor),
+        "big",
+    )
+    .unwrap()
+}
+
+/// Sends `big` and returns once a worker is planning it.
+async fn occupy_worker(
+    server: &Server,
+    big: &proto::PlanRequest,
+) -> tokio::task::JoinHandle<Result<tonic::Response<proto::PlanResponse>, tonic::Status>> {
+    let mut c = server.grpc().await;
+    let b = big.clone();
+    let busy = tokio::spawn(async move { c.plan(b).await });
+    while metric(server, "graspd_requests_running").await < 1.0 {
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    busy
+}
+
+async fn metric(server: &Server, name: &str) -> f64 {
+    let (_, _, body) = server.http("GET", "/metrics", vec![], vec![]).await;
+    let text = String::from_utf8(body).unwrap();
+    text.lines()
+        .find(|l| l.starts_with(name))
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_deadline_that_expires_in_the_queue_is_dropped_unplanned() {
+    let mut config = ServiceConfig::default();
+    config.pool.workers = 1;
+    let server = Server::start(config).await;
+    let big = big_request();
+    let small = posed("can", Encoding::Quantized, Codec::Zstd, "small");
+    for transport in ["http", "grpc"] {
+        let busy = occupy_worker(&server, &big).await;
+        let expired_before = metric(&server, "graspd_jobs_total{end=\"expired\"}").await;
+        if transport == "http" {
+            let (status, _, body) = server
+                .post_json(
+                    &small,
+                    vec![(graspd::service::http::TIMEOUT_HEADER, "5".into())],
+                )
+                .await;
+            assert_eq!(status, 504, "{body}");
+            assert!(
+                body["error"]["message"]
+                    .as_str()
+                    .unwrap()
+                    .contains("deadline exceeded"),
+                "{body}"
+            );
+        } else {
+            let mut c = server.grpc().await;
+            let mut r = tonic::Request::new(small.clone());
+            r.set_timeout(Duration::from_millis(5));
+            let e = c.plan(r).await.unwrap_err();
+            // The server's DEADLINE_EXCEEDED, or tonic's own client timer firing first.
+            assert!(
+                matches!(
+                    e.code(),
+                    tonic::Code::DeadlineExceeded | tonic::Code::Cancelled
+                ),
+                "{e:?}"
+            );
+        }
+        assert_eq!(busy.await.unwrap().unwrap().into_inner().request_id, "big");
+        // The worker reached the small job after its deadline: dropped, not planned.
+        let mut expired = metric(&server, "graspd_jobs_total{end=\"expired\"}").await;
+        for _ in 0..100 {
+            if expired > expired_before {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            expired = metric(&server, "graspd_jobs_total{end=\"expired\"}").await;
+        }
+        assert_eq!(
+            expired,
+            expired_before + 1.0,
+            "{transport}: the expired job was dropped unplanned"
+        );
+    }
+    // An HTTP deadline of 0 ms is a 504 at once; with time, the same request is answered.
+    let (status, _, _) = server
+        .post_json(
+            &small,
+            vec![(graspd::service::http::TIMEOUT_HEADER, "0".into())],
+        )
+        .await;
+    assert_eq!(status, 504);
+    let mut c = server.grpc().await;
+    assert!(c.plan(small.clone()).await.is_ok());
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_planner_panic_answers_internal_and_the_service_keeps_serving() {
+    let mut config = ServiceConfig::default();
+    config.pool.workers = 1;
+    config.fault_injection_panic_request_id = Some("boom".into());
+    let server = Server::start(config).await;
+    let mut c = server.grpc().await;
+    let e = c
+        .plan(posed("can", Encoding::Quantized, Codec::Zstd, "boom"))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Internal);
+    let (status, _, _) = server
+        .post_json(
+            &posed("can", Encoding::Quantized, Codec::Zstd, "boom"),
+            vec![],
+        )
+        .await;
+    assert_eq!(status, 500);
+    // The only worker survived: later requests are planned.
+    for k in 0..3 {
+        let r = c
+            .plan(posed(
+                "can",
+                Encoding::Quantized,
+                Codec::Zstd,
+                &format!("ok{k}"),
+            ))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(r.request_id, format!("ok{k}"));
+    }
+    assert_eq!(metric(&server, "graspd_workers").await, 1.0);
+    assert_eq!(
+        metric(&server, "graspd_jobs_total{end=\"panicked\"}").await,
+        2.0
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_robots_and_shutdown() {
+    let server = Server::start(small_config()).await;
+    for path in ["/healthz", "/readyz"] {
+        assert_eq!(
+            server.http("GET", path, vec![], vec![]).await.0,
+            200,
+            "{path}"
+        );
+    }
+    let (status, _, body) = server.http("GET", "/v1/robots", vec![], vec![]).await;
+    assert_eq!(status, 200);
+    let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(v["robots"][0]["id"], "ur5");
+    assert_eq!(v["robots"][0]["joints"].as_array().unwrap().len(), 6);
+    let mut c = server.grpc().await;
+    let list = c
+        .list_robots(proto::ListRobotsRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(list.robots.len(), 1);
+    let e = c
+        .get_robot(proto::GetRobotRequest { id: "nope".into() })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::NotFound);
+    // gRPC health.
+    let channel = tonic::transport::Channel::from_shared(format!("http://{}", server.addr))
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    let h = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: "grasp.v1.GraspPlanner".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        h.status,
+        tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+    );
+    // A request in flight when shutdown starts still gets its answer.
+    let req = posed("bottle", Encoding::Float32, Codec::None, "last");
+    let inflight = tokio::spawn(async move { c.plan(req).await });
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    let addr = server.addr;
+    server.stop().await;
+    let r = inflight.await.unwrap();
+    assert!(r.is_ok(), "in-flight request answered during drain: {r:?}");
+    assert!(
+        std::net::TcpStream::connect(addr).is_err(),
+        "listener closed after run() returned"
+    );
+}
