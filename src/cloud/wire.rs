@@ -235,36 +235,49 @@ pub fn decode_point_cloud2(pc: &PointCloud2<'_>, limits: &Limits) -> Result<Poin
     )?;
     let body = decompress(pc.data, pc.codec, bytes, &format!("{F}.data"))?;
     let big = pc.is_bigendian;
-    let read = |at: usize, f64_: bool| -> f32 {
-        if f64_ {
-            let b: [u8; 8] = body[at..at + 8]
-                .try_into()
-                .expect("8 bytes checked against point_step");
-            (if big {
-                f64::from_be_bytes(b)
-            } else {
-                f64::from_le_bytes(b)
-            }) as f32
-        } else {
-            let b: [u8; 4] = body[at..at + 4]
-                .try_into()
-                .expect("4 bytes checked against point_step");
-            if big {
-                f32::from_be_bytes(b)
-            } else {
-                f32::from_le_bytes(b)
-            }
-        }
-    };
+    let step = pc.point_step as usize;
     let mut points = Vec::with_capacity(n as usize);
-    for r in 0..pc.height as usize {
-        for c in 0..pc.width as usize {
-            let base = r * pc.row_step as usize + c * pc.point_step as usize;
-            points.push([
-                read(base + x.0, x.1),
-                read(base + y.0, y.1),
-                read(base + z.0, z.1),
-            ]);
+    if !big && !x.1 && !y.1 && !z.1 {
+        // The common layout: little-endian FLOAT32 x, y, z.
+        let f = |b: &[u8], at: usize| f32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
+        for r in 0..pc.height as usize {
+            let row = &body[r * pc.row_step as usize..][..pc.width as usize * step];
+            points.extend(
+                row.chunks_exact(step)
+                    .map(|p| [f(p, x.0), f(p, y.0), f(p, z.0)]),
+            );
+        }
+    } else {
+        let read = |at: usize, f64_: bool| -> f32 {
+            if f64_ {
+                let b: [u8; 8] = body[at..at + 8]
+                    .try_into()
+                    .expect("8 bytes checked against point_step");
+                (if big {
+                    f64::from_be_bytes(b)
+                } else {
+                    f64::from_le_bytes(b)
+                }) as f32
+            } else {
+                let b: [u8; 4] = body[at..at + 4]
+                    .try_into()
+                    .expect("4 bytes checked against point_step");
+                if big {
+                    f32::from_be_bytes(b)
+                } else {
+                    f32::from_le_bytes(b)
+                }
+            }
+        };
+        for r in 0..pc.height as usize {
+            for c in 0..pc.width as usize {
+                let base = r * pc.row_step as usize + c * step;
+                points.push([
+                    read(base + x.0, x.1),
+                    read(base + y.0, y.1),
+                    read(base + z.0, z.1),
+                ]);
+            }
         }
     }
     Ok(PointCloud {
@@ -322,17 +335,24 @@ pub fn decode_quantized(q: &Quantized<'_>, limits: &Limits) -> Result<PointCloud
     let n = q.height as u64 * q.width as u64;
     let bytes = check_size(&format!("{F}.data"), n, n * 6, limits)?;
     let body = decompress(q.data, q.codec, bytes, &format!("{F}.data"))?;
-    let points = body
-        .chunks_exact(6)
-        .map(|c| {
-            let v = [0, 2, 4].map(|k| i16::from_le_bytes([c[k], c[k + 1]]));
-            if v == [QUANTIZED_NONE; 3] {
-                [f32::NAN; 3]
-            } else {
-                [0, 1, 2].map(|k| (q.origin[k] + q.scale_m * v[k] as f64) as f32)
-            }
-        })
-        .collect();
+    // f32 arithmetic: 32767 units of at most 1 m stay exact to ~2 µm.
+    let o = q.origin.map(|v| v as f32);
+    let k = q.scale_m as f32;
+    let mut points = Vec::with_capacity(n as usize);
+    points.extend(body.chunks_exact(6).map(|c| {
+        let a = i16::from_le_bytes([c[0], c[1]]);
+        let b = i16::from_le_bytes([c[2], c[3]]);
+        let d = i16::from_le_bytes([c[4], c[5]]);
+        if a == QUANTIZED_NONE && b == QUANTIZED_NONE && d == QUANTIZED_NONE {
+            [f32::NAN; 3]
+        } else {
+            [
+                o[0] + k * a as f32,
+                o[1] + k * b as f32,
+                o[2] + k * d as f32,
+            ]
+        }
+    }));
     Ok(PointCloud {
         points,
         width: q.width as usize,
@@ -423,38 +443,52 @@ pub fn decode_depth(d: &Depth<'_>, limits: &Limits) -> Result<PointCloud, WireEr
         limits,
     )?;
     let body = decompress(d.data, d.codec, bytes, &format!("{F}.data"))?;
+    // Per-column and per-row ray factors: two multiplications per pixel.
+    let col: Vec<f32> = (0..d.width)
+        .map(|u| ((u as f64 - cx) / fx) as f32)
+        .collect();
+    let (w, step) = (d.width as usize, d.step as usize);
     let mut points = Vec::with_capacity(n as usize);
     for v in 0..d.height as usize {
-        let row = &body[v * d.step as usize..];
-        for u in 0..d.width as usize {
-            let z = match d.encoding {
-                DepthEncoding::U16Mm => {
-                    let b = [row[2 * u], row[2 * u + 1]];
-                    let mm = if d.is_bigendian {
-                        u16::from_be_bytes(b)
-                    } else {
-                        u16::from_le_bytes(b)
-                    };
-                    mm as f64 * 1e-3
-                }
-                DepthEncoding::F32M => {
-                    let b = [row[4 * u], row[4 * u + 1], row[4 * u + 2], row[4 * u + 3]];
-                    (if d.is_bigendian {
-                        f32::from_be_bytes(b)
-                    } else {
-                        f32::from_le_bytes(b)
-                    }) as f64
-                }
-            };
-            points.push(if z.is_finite() && z > 0.0 {
-                [
-                    ((u as f64 - cx) / fx * z) as f32,
-                    ((v as f64 - cy) / fy * z) as f32,
-                    z as f32,
-                ]
+        let ry = ((v as f64 - cy) / fy) as f32;
+        let row = &body[v * step..][..w * px as usize];
+        let project = |c: f32, z: f32| {
+            if z.is_finite() && z > 0.0 {
+                [c * z, ry * z, z]
             } else {
                 [f32::NAN; 3]
-            });
+            }
+        };
+        match (d.encoding, d.is_bigendian) {
+            (DepthEncoding::U16Mm, false) => {
+                points.extend(row.chunks_exact(2).zip(&col).map(|(b, &c)| {
+                    let mm = u16::from_le_bytes([b[0], b[1]]);
+                    let z = mm as f32 * 1e-3;
+                    if mm > 0 {
+                        [c * z, ry * z, z]
+                    } else {
+                        [f32::NAN; 3]
+                    }
+                }))
+            }
+            (DepthEncoding::U16Mm, true) => points.extend(
+                row.chunks_exact(2)
+                    .zip(&col)
+                    .map(|(b, &c)| project(c, u16::from_be_bytes([b[0], b[1]]) as f32 * 1e-3)),
+            ),
+            (DepthEncoding::F32M, big) => {
+                points.extend(row.chunks_exact(4).zip(&col).map(|(b, &c)| {
+                    let b = [b[0], b[1], b[2], b[3]];
+                    project(
+                        c,
+                        if big {
+                            f32::from_be_bytes(b)
+                        } else {
+                            f32::from_le_bytes(b)
+                        },
+                    )
+                }))
+            }
         }
     }
     Ok(PointCloud {

@@ -104,6 +104,11 @@ pub async fn run(
     state.ready.store(true, Ordering::SeqCst);
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
     tracing::info!(%addr, workers = config.workers(), "graspd serving gRPC and HTTP");
+    // No Nagle: small answers must not wait for the peer's delayed ACK.
+    use axum::serve::ListenerExt;
+    let listener = listener.tap_io(|tcp| {
+        let _ = tcp.set_nodelay(true);
+    });
     let served = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)
         .await;
