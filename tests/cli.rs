@@ -138,3 +138,41 @@ fn bad_inputs_are_refused_with_the_field_named() {
     let (ok, _, err) = graspd(&["plan", "--synthetic", "teapot"]);
     assert!(!ok && err.contains("teapot"), "{err}");
 }
+
+/// `graspd serve` answers on the port it logs (on stderr), drains and exits 0 on SIGTERM.
+#[test]
+fn serve_exits_cleanly_on_sigterm() {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--workers", "1"])
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = child.stderr.take().unwrap();
+    let mut lines = BufReader::new(out).lines();
+    let addr = loop {
+        let line = lines.next().expect("serve logs its address").unwrap();
+        if let Some(at) = line.find("addr=") {
+            break line[at + 5..]
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .to_string();
+        }
+    };
+    let (status, _, body) =
+        graspd::service::client::http_request(&addr, "GET", "/healthz", &[], b"").unwrap();
+    assert_eq!((status, body.as_slice()), (200, b"ok\n".as_slice()));
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "exit status {status:?}");
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    assert!(rest.iter().any(|l| l.contains("stopped")), "{rest:?}");
+}

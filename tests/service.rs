@@ -635,6 +635,49 @@ async fn a_deadline_that_expires_in_the_queue_is_dropped_unplanned() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_goes_away_frees_its_slot() {
+    let mut config = ServiceConfig::default();
+    config.pool.workers = 1;
+    config.pool.per_robot_limit = 2;
+    let server = Server::start(config).await;
+    let big = big_request();
+    let busy = occupy_worker(&server, &big).await;
+    // The robot's second slot: a caller that gives up while it waits.
+    let mut c = server.grpc().await;
+    let small = posed("can", Encoding::Quantized, Codec::Zstd, "gone");
+    let gone = tokio::spawn(async move { c.plan(small).await });
+    while metric(&server, "graspd_requests_waiting").await < 1.0 {
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    gone.abort();
+    // While both slots are held a third request from the robot is refused...
+    let mut c = server.grpc().await;
+    let e = c
+        .plan(posed("can", Encoding::Quantized, Codec::Zstd, "third"))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::ResourceExhausted);
+    // ...and once the worker passes the abandoned job, its slot is free again, unplanned.
+    assert!(busy.await.unwrap().is_ok());
+    let mut abandoned = 0.0;
+    for _ in 0..200 {
+        abandoned = metric(&server, "graspd_jobs_total{end=\"abandoned\"}").await;
+        if abandoned >= 1.0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert_eq!(abandoned, 1.0, "the abandoned job was dropped, not planned");
+    let r = c
+        .plan(posed("can", Encoding::Quantized, Codec::Zstd, "after"))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(r.request_id, "after");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_planner_panic_answers_internal_and_the_service_keeps_serving() {
     let mut config = ServiceConfig::default();
     config.pool.workers = 1;
@@ -719,6 +762,40 @@ async fn health_robots_and_shutdown() {
     assert_eq!(
         h.status,
         tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+    );
+    // gRPC reflection lists the planner, so grpcurl needs no .proto.
+    use tonic_reflection::pb::v1::{
+        server_reflection_client::ServerReflectionClient,
+        server_reflection_request::MessageRequest, server_reflection_response::MessageResponse,
+        ServerReflectionRequest,
+    };
+    let channel = tonic::transport::Channel::from_shared(format!("http://{}", server.addr))
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut reflection = ServerReflectionClient::new(channel);
+    let ask = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let mut answers = reflection
+        .server_reflection_info(tokio_stream::iter(vec![ask]))
+        .await
+        .unwrap()
+        .into_inner();
+    let answer = answers.message().await.unwrap().unwrap();
+    let Some(MessageResponse::ListServicesResponse(list)) = answer.message_response else {
+        panic!("{answer:?}")
+    };
+    let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+    assert!(
+        names.iter().any(|n| n == "grasp.v1.GraspPlanner"),
+        "{names:?}"
+    );
+    assert!(
+        names.iter().any(|n| n == "grpc.health.v1.Health"),
+        "{names:?}"
     );
     // A request in flight when shutdown starts still gets its answer.
     let req = posed("bottle", Encoding::Float32, Codec::None, "last");

@@ -85,10 +85,17 @@ pub async fn run(
     health
         .set_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(proto::DESCRIPTOR)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    // Reflection in both versions: v1 for current tools, v1alpha for older grpcurl/grpcui.
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(proto::DESCRIPTOR)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection_v1 = reflection()
         .build_v1()
+        .map_err(|e| format!("reflection: {e}"))?;
+    let reflection_v1alpha = reflection()
+        .build_v1alpha()
         .map_err(|e| format!("reflection: {e}"))?;
     let planner = proto::grasp_planner_server::GraspPlannerServer::new(grpc::GrpcService {
         state: Arc::clone(&state),
@@ -97,7 +104,8 @@ pub async fn run(
     .max_encoding_message_size(max_message);
     let app = tonic::service::Routes::new(planner)
         .add_service(health_service)
-        .add_service(reflection)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
         .into_axum_router()
         .merge(http::router(Arc::clone(&state)))
         .layer(axum::extract::DefaultBodyLimit::max(max_message));
