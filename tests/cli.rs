@@ -151,10 +151,23 @@ fn serve_exits_cleanly_on_sigterm() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
+    // Read the log on a thread, so that a silent server fails the test instead of hanging it.
     let out = child.stderr.take().unwrap();
-    let mut lines = BufReader::new(out).lines();
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
     let addr = loop {
-        let line = lines.next().expect("serve logs its address").unwrap();
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        let Ok(line) = rx.recv_timeout(left) else {
+            let _ = child.kill();
+            panic!("graspd serve did not log its address within 20 s");
+        };
         if let Some(at) = line.find("addr=") {
             break line[at + 5..]
                 .split_whitespace()
@@ -173,6 +186,6 @@ fn serve_exits_cleanly_on_sigterm() {
     assert!(killed.success());
     let status = child.wait().unwrap();
     assert!(status.success(), "exit status {status:?}");
-    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let rest: Vec<String> = rx.try_iter().collect();
     assert!(rest.iter().any(|l| l.contains("stopped")), "{rest:?}");
 }
