@@ -330,6 +330,17 @@ mod tests {
     }
 
     #[test]
+    fn the_example_config_loads() {
+        let c: ServiceConfig = toml::from_str(include_str!("../../examples/graspd.toml")).unwrap();
+        let p = c.profiles().unwrap();
+        assert_eq!(
+            p.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
+            ["ur5", "fixed-camera"]
+        );
+        assert!(p[1].chain.is_none());
+    }
+
+    #[test]
     fn environment_overrides_the_file() {
         let mut c = ServiceConfig::default();
         c.apply_env(|k| (k == "GRASPD_WORKERS").then(|| "3".to_string()))
