@@ -6,10 +6,12 @@
 //! the profile's `flange_from_sensor` is the hand–eye calibration, so
 //! `world_from_sensor = world_from_flange(joints) * flange_from_sensor`.
 
+mod ik;
 mod urdf;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
+pub use ik::{IkError, IkOptions};
 pub use urdf::{chain_from_str, load_urdf, UrdfError};
 
 use crate::planner::PlannerConfig;
