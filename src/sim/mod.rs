@@ -6,10 +6,11 @@
 //! test objects): see [`Shape::builtin`].
 
 mod camera;
+pub mod judge;
 mod scene;
 
 pub use camera::{look_at, Camera};
-pub use scene::{Primitive, Scene, Shape};
+pub use scene::{Hit, Primitive, Scene, Shape};
 
 use nalgebra::{Isometry3, Point3, Vector3};
 

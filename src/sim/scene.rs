@@ -179,11 +179,74 @@ impl Scene {
             .filter_map(|p| p.cast(origin, dir))
             .min_by(f64::total_cmp)
     }
+
+    /// Like [`Scene::cast`], with the unit surface normal at the hit (facing
+    /// the ray) and whether the hit is on the table.
+    pub fn cast_hit(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<Hit> {
+        let (k, t) = self
+            .primitives
+            .iter()
+            .enumerate()
+            .filter_map(|(k, p)| p.cast(origin, dir).map(|t| (k, t)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        let prim = &self.primitives[k];
+        let p = origin + dir * t;
+        let mut n = prim.normal_at(&p);
+        if n.dot(dir) > 0.0 {
+            n = -n;
+        }
+        Some(Hit {
+            t,
+            point: p,
+            normal: n,
+            table: matches!(prim, Primitive::Table { .. }),
+        })
+    }
+}
+
+/// A ray's first hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    pub t: f64,
+    pub point: Point3<f64>,
+    /// Unit normal, facing the incoming ray.
+    pub normal: Vector3<f64>,
+    pub table: bool,
 }
 
 const EPS: f64 = 1e-9;
 
 impl Primitive {
+    /// Outward unit normal at a surface point `p` (world frame).
+    fn normal_at(&self, p: &Point3<f64>) -> Vector3<f64> {
+        match self {
+            Self::Table { .. } => Vector3::z(),
+            Self::Cuboid { world_from_box, half } => {
+                let l = world_from_box.inverse() * p;
+                // The face whose plane the point is nearest.
+                let k = (0..3)
+                    .min_by(|&a, &b| (half[a] - l[a].abs()).abs().total_cmp(&(half[b] - l[b].abs()).abs()))
+                    .unwrap_or(0);
+                let mut n = Vector3::zeros();
+                n[k] = l[k].signum();
+                world_from_box.rotation * n
+            }
+            Self::Revolved { axis_xy, profile } => {
+                let (dx, dy) = (p.x - axis_xy[0], p.y - axis_xy[1]);
+                let r = (dx * dx + dy * dy).sqrt();
+                // On a flat part (cap or step) the normal is vertical.
+                let on_flat = profile.windows(2).any(|w| (w[1].0 - w[0].0).abs() < EPS && (p.z - w[0].0).abs() < 1e-7)
+                    || profile.last().is_some_and(|q| (p.z - q.0).abs() < 1e-7 && r < q.1 - 1e-7);
+                if on_flat || r < 1e-12 {
+                    return Vector3::z();
+                }
+                let seg = profile.windows(2).find(|w| p.z >= w[0].0 - 1e-9 && p.z <= w[1].0 + 1e-9 && w[1].0 - w[0].0 > EPS);
+                let k = seg.map_or(0.0, |w| (w[1].1 - w[0].1) / (w[1].0 - w[0].0));
+                Vector3::new(dx / r, dy / r, -k).normalize()
+            }
+        }
+    }
+
     fn cast(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
         match self {
             Self::Table {

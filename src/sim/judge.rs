@@ -1,0 +1,251 @@
+//! The judge: would this grasp hold on the true geometry?
+//!
+//! The two pads (width `hand_width_m` along the hand's y, length
+//! `finger_depth_m` along its approach z) start `opening_m` apart along the
+//! closing axis x and close until each touches the object; the contact is
+//! the first surface each pad meets (rays cast from a grid on the pad along
+//! the closing direction). The two contacts are in force closure with
+//! friction μ when the line between them lies inside both friction cones, so
+//! the smallest such μ is tan(max(θ1, θ2)), θ the angle between the contact
+//! line and each inward normal — GraspNet-1Billion's metric, reported on
+//! its grid μ ∈ {0.2, 0.4, …, 1.2}. Before that the hand must reach the pose:
+//! fingers and palm swept from the pre-grasp pose along the approach must not
+//! touch the table or the object, and the object must fit the gripper.
+
+use nalgebra::{Point3, Vector3};
+
+use super::scene::Scene;
+use crate::planner::config::GripperConfig;
+use crate::planner::{Grasp, Pose};
+
+/// GraspNet-1Billion's friction grid.
+pub const MU_GRID: [f64; 6] = [0.2, 0.4, 0.6, 0.8, 1.0, 1.2];
+
+/// Why a grasp does not hold.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Failure {
+    /// A pad closes on nothing.
+    Miss,
+    /// The object is wider, along the closing axis, than the gripper opens.
+    TooWide,
+    /// A finger or the palm would go into the table.
+    Table,
+    /// A finger or the palm would hit the object on the way in.
+    Collision,
+    /// The contacts are not in force closure even at μ = 1.2.
+    Slips,
+}
+
+/// The judge's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Judgement {
+    /// tan(max(θ1, θ2)): the least friction coefficient for force closure.
+    pub min_mu: f64,
+    /// `min_mu` rounded up to the grid (`None` above 1.2 or on failure).
+    pub mu_grid: Option<f64>,
+    pub failure: Option<Failure>,
+    /// Distance between the two contacts along the closing axis [m].
+    pub contact_width_m: f64,
+}
+
+impl Judgement {
+    /// Holds at friction `mu` (that μ or better).
+    pub fn holds_at(&self, mu: f64) -> bool {
+        self.failure.is_none() && self.min_mu <= mu
+    }
+}
+
+const GRID: usize = 5;
+
+fn failed(failure: Failure) -> Judgement {
+    Judgement {
+        min_mu: f64::INFINITY,
+        mu_grid: None,
+        failure: Some(failure),
+        contact_width_m: 0.0,
+    }
+}
+
+/// Judges `grasp` (world frame) against `scene` for `gripper`.
+pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement {
+    let pose = Pose { position: grasp.position, orientation: grasp.orientation }.to_isometry();
+    let r = pose.rotation;
+    let (x, y, z) = (r * Vector3::x(), r * Vector3::y(), r * Vector3::z());
+    let tcp = Point3::from(pose.translation.vector);
+    if grasp.opening_m > gripper.max_opening_m + 1e-9 {
+        return failed(Failure::TooWide);
+    }
+    let half_open = grasp.opening_m / 2.0;
+    let (hw, hd) = (gripper.hand_width_m / 2.0, gripper.finger_depth_m / 2.0);
+    let t_f = gripper.finger_thickness_m;
+    let grid = |k: usize| -1.0 + 2.0 * k as f64 / (GRID - 1) as f64;
+
+    // 1. The way in: sweep the fingertips' and palm's leading faces along the approach.
+    let back = gripper.pregrasp_distance_m;
+    let mut leading: Vec<Point3<f64>> = Vec::new();
+    for i in 0..GRID {
+        for j in 0..GRID {
+            let v = grid(j) * hw;
+            for side in [-1.0, 1.0] {
+                let across = side * (half_open + t_f * (0.5 + 0.5 * grid(i)));
+                leading.push(tcp + x * across + y * v + z * hd);
+            }
+            // The palm spans the opening, a finger depth behind the tips.
+            leading.push(tcp + x * (grid(i) * half_open) + y * v - z * hd);
+        }
+    }
+    for p in &leading {
+        let start = p - z * back;
+        if let Some(hit) = scene.cast_hit(&start, &z) {
+            if hit.t < back {
+                return failed(if hit.table { Failure::Table } else { Failure::Collision });
+            }
+        }
+        // The final pose itself must be above the table top.
+        if p.z < 0.0 {
+            return failed(Failure::Table);
+        }
+    }
+
+    // 2. Closing: each pad moves towards the centre until it meets a surface.
+    let contact = |side: f64| -> Option<(Point3<f64>, Vector3<f64>, bool)> {
+        let dir = -x * side;
+        let mut best: Option<(f64, Point3<f64>, Vector3<f64>, bool)> = None;
+        for i in 0..GRID {
+            for j in 0..GRID {
+                let start = tcp + x * (side * half_open) + y * (grid(i) * hw) + z * (grid(j) * hd);
+                if let Some(hit) = scene.cast_hit(&start, &dir) {
+                    // Each pad travels at most to the far side of the opening.
+                    if hit.t <= 2.0 * half_open && best.is_none_or(|b| hit.t < b.0) {
+                        best = Some((hit.t, hit.point, hit.normal, hit.table));
+                    }
+                }
+            }
+        }
+        best.map(|b| (b.1, b.2, b.3))
+    };
+    let (Some((c1, n1, t1)), Some((c2, n2, t2))) = (contact(-1.0), contact(1.0)) else {
+        return failed(Failure::Miss);
+    };
+    if t1 || t2 {
+        return failed(Failure::Collision);
+    }
+    let width = (c2 - c1).dot(&x);
+    if width <= 0.0 {
+        return failed(Failure::Miss);
+    }
+    if width > gripper.max_opening_m {
+        return failed(Failure::TooWide);
+    }
+    // Normals face the pad that found them (towards the ray): that is the
+    // inward direction a pad pushes along.
+    let line = (c2 - c1).normalize();
+    let theta1 = (-n1).angle(&line);
+    let theta2 = (-n2).angle(&-line);
+    let min_mu = theta1.max(theta2).tan().abs();
+    let mu_grid = MU_GRID.iter().copied().find(|m| min_mu <= *m + 1e-12);
+    Judgement {
+        min_mu,
+        mu_grid,
+        failure: if mu_grid.is_none() { Some(Failure::Slips) } else { None },
+        contact_width_m: width,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::Pose;
+    use crate::sim::Shape;
+    use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+
+    /// A grasp with closing axis `x`, approach `z`, TCP at `p`.
+    fn grasp(p: [f64; 3], x: Vector3<f64>, z: Vector3<f64>, opening: f64) -> Grasp {
+        let y = z.cross(&x);
+        let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+        let iso = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), UnitQuaternion::from_rotation_matrix(&rot));
+        let pose = Pose::from(&iso);
+        let pre = iso * Point3::new(0.0, 0.0, -0.1);
+        Grasp {
+            position: pose.position,
+            orientation: pose.orientation,
+            opening_m: opening,
+            object_width_m: opening - 0.01,
+            delta_rad: 0.0,
+            z_diff_m: 0.0,
+            score: 0.0,
+            pre_grasp: Pose { position: [pre.x, pre.y, pre.z], orientation: pose.orientation },
+            window_y_m: [0.0, 0.0],
+        }
+    }
+
+    fn gripper() -> GripperConfig {
+        GripperConfig::default()
+    }
+
+    fn box_scene() -> Scene {
+        Scene::tabletop(Shape::Box { x: 0.06, y: 0.06, z: 0.2 }, 0.0)
+    }
+
+    #[test]
+    fn a_centred_antipodal_grasp_on_a_box_holds() {
+        // Approach along +x; the palm (2 cm behind the TCP) stops before the front face.
+        let g = grasp([-0.015, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
+        let j = judge(&box_scene(), &g, &gripper());
+        assert_eq!(j.failure, None, "{j:?}");
+        assert!(j.min_mu < 1e-6, "{j:?}");
+        assert_eq!(j.mu_grid, Some(0.2));
+        assert!((j.contact_width_m - 0.06).abs() < 1e-9);
+        assert!(j.holds_at(0.5));
+    }
+
+    #[test]
+    fn a_palm_driven_into_the_object_is_a_collision() {
+        let g = grasp([0.0, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
+        assert_eq!(judge(&box_scene(), &g, &gripper()).failure, Some(Failure::Collision));
+    }
+
+    #[test]
+    fn a_grasp_beside_the_object_misses() {
+        let g = grasp([0.0, 0.2, 0.1], Vector3::y(), Vector3::x(), 0.08);
+        assert_eq!(judge(&box_scene(), &g, &gripper()).failure, Some(Failure::Miss));
+    }
+
+    #[test]
+    fn a_grasp_driving_into_the_table_fails_for_the_table() {
+        // TCP 1 cm above the table: the pads (4 cm wide along y = up) go below it.
+        let g = grasp([0.0, 0.0, 0.01], Vector3::y(), Vector3::x(), 0.08);
+        assert_eq!(judge(&box_scene(), &g, &gripper()).failure, Some(Failure::Table));
+    }
+
+    #[test]
+    fn a_grasp_too_wide_for_the_object_fails() {
+        let scene = Scene::tabletop(Shape::Box { x: 0.06, y: 0.14, z: 0.2 }, 0.0);
+        // Closing across the 0.14 m side with a 0.10 m gripper.
+        let g = grasp([0.0, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.10);
+        let j = judge(&scene, &g, &gripper());
+        assert!(matches!(j.failure, Some(Failure::Collision | Failure::TooWide)), "{j:?}");
+    }
+
+    #[test]
+    fn slanted_faces_need_more_friction() {
+        // A box turned 30° about z, closed along world y: contacts on faces
+        // at 30° to the closing line need μ ≥ tan 30° ≈ 0.58.
+        let scene = Scene::tabletop(Shape::Box { x: 0.05, y: 0.05, z: 0.2 }, 30f64.to_radians());
+        let g = grasp([-0.02, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.10);
+        let j = judge(&scene, &g, &gripper());
+        assert!(j.failure.is_none() || j.failure == Some(Failure::Slips), "{j:?}");
+        assert!(j.min_mu > 0.4, "{j:?}");
+        assert!(!j.holds_at(0.4));
+    }
+
+    #[test]
+    fn a_cylinder_grasped_across_its_axis_holds_at_low_friction() {
+        let scene = Scene::tabletop(Shape::Cylinder { radius: 0.035, height: 0.2 }, 0.0);
+        let g = grasp([-0.015, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
+        let j = judge(&scene, &g, &gripper());
+        assert_eq!(j.failure, None, "{j:?}");
+        assert!(j.min_mu < 0.2, "{j:?}");
+    }
+}
