@@ -39,6 +39,22 @@ enum Command {
     },
     /// Send one cloud to a running graspd and print the answer.
     Call(CallArgs),
+    /// Objects × random standing poses through the closed loop (UR5, wrist camera,
+    /// next views followed), judged on the true geometry; prints Table I-style figures.
+    SimBench {
+        /// Built-in objects (comma-separated); default: all.
+        #[arg(long, value_delimiter = ',')]
+        objects: Option<Vec<String>>,
+        #[arg(long, default_value_t = 50)]
+        poses: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Views before giving up (the paper needs at most two).
+        #[arg(long, default_value_t = 2)]
+        max_views: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Plan on every cloud in a folder and write docs/results.md with an SVG each.
     Report {
         /// Folder of .pcd / .ply clouds.
@@ -129,6 +145,32 @@ pub fn main() -> ExitCode {
             workers,
         } => run_serve(config.as_deref(), listen, workers),
         Command::Call(args) => run_call(args),
+        Command::SimBench {
+            objects,
+            poses,
+            seed,
+            max_views,
+            json,
+        } => {
+            let objects =
+                objects.unwrap_or_else(|| Shape::BUILTIN.iter().map(|s| s.to_string()).collect());
+            crate::sim::bench::run(&objects, poses, seed, max_views).and_then(|rows| {
+                if json {
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+                    );
+                } else {
+                    print!("{}", crate::sim::bench::table(&rows, max_views));
+                    for r in &rows {
+                        for s in &r.stops {
+                            eprintln!("{}: {s}", r.object);
+                        }
+                    }
+                }
+                Ok(())
+            })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -263,6 +263,7 @@ fn plan_inner(
         match e.verdict {
             Verdict::Accepted => accepted.push(evaluated.len()),
             Verdict::XozFailed { .. } => d.windows_xoz_failed += 1,
+            Verdict::FingersTooShort { .. } => d.windows_too_deep += 1,
             _ => d.windows_colliding += 1,
         }
         evaluated.push(e);
@@ -307,13 +308,15 @@ fn plan_inner(
             Some(Trigger::ZoneShorterThanHand)
         } else if d.windows_xoz_failed > 0 {
             Some(Trigger::XozFailed)
+        } else if d.windows_too_deep > 0 {
+            Some(Trigger::TooDeep)
         } else {
             None
         };
         match trigger {
             None => {
                 let reason = format!(
-                    "all {} windows of graspable rows were rejected by the hand checks (table, cloud, finger depth): {}",
+                    "all {} windows of graspable rows were rejected by the hand checks (table, cloud): {}",
                     evaluated.len(),
                     summarize_rejections(&evaluated)
                 );
@@ -465,6 +468,19 @@ fn trigger_reason(
             zone.longest_run_m(contour.step),
             g.hand_width_m
         ),
+        Trigger::TooDeep => {
+            let needed = evaluated
+                .iter()
+                .filter_map(|e| match e.verdict {
+                    Verdict::FingersTooShort { needed_m } => Some(needed_m),
+                    _ => None,
+                })
+                .fold(f64::INFINITY, f64::min);
+            format!(
+                "the object's sides lie deeper than the fingers reach on every window (least needed {needed:.3} m, fingers {:.3} m)",
+                g.finger_depth_m
+            )
+        }
         Trigger::XozFailed => {
             let failed: Vec<f64> = evaluated
                 .iter()

@@ -47,6 +47,9 @@ pub enum Trigger {
     ZoneShorterThanHand,
     /// Stage G: every window failed |Z1 − Z2| < Z_max.
     XozFailed,
+    /// Every window passed G, but the object's sides lie deeper along the
+    /// approach than the fingers reach: another side may be shallower.
+    TooDeep,
 }
 
 impl Trigger {
@@ -56,6 +59,7 @@ impl Trigger {
             Self::NoGraspableRow => "no_graspable_row",
             Self::ZoneShorterThanHand => "zone_shorter_than_hand",
             Self::XozFailed => "xoz_failed",
+            Self::TooDeep => "too_deep",
         }
     }
 }

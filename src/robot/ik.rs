@@ -45,10 +45,13 @@ impl Default for IkOptions {
     }
 }
 
+/// A moving joint's origin and axis in the base frame, and whether it turns.
+type JointFrame = (Vector3<f64>, Vector3<f64>, bool);
+
 impl Chain {
     /// Frames of the moving joints at `q`: origin and axis in the base frame,
     /// and the tip pose.
-    fn joint_frames(&self, q: &[f64]) -> (Vec<(Vector3<f64>, Vector3<f64>, bool)>, Isometry3<f64>) {
+    fn joint_frames(&self, q: &[f64]) -> (Vec<JointFrame>, Isometry3<f64>) {
         let mut t = self.prefix;
         let mut k = 0;
         let mut frames = Vec::with_capacity(q.len());
@@ -86,7 +89,12 @@ impl Chain {
         Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
     }
 
-    fn solve_from(&self, target: &Isometry3<f64>, seed: &[f64], o: &IkOptions) -> (Vec<f64>, f64, f64) {
+    fn solve_from(
+        &self,
+        target: &Isometry3<f64>,
+        seed: &[f64],
+        o: &IkOptions,
+    ) -> (Vec<f64>, f64, f64) {
         let limits = self.limits();
         let mut q = seed.to_vec();
         let n = q.len();
@@ -113,7 +121,10 @@ impl Chain {
                 jac.set_column(k, &col);
             }
             let jjt = &jac * jac.transpose() + Matrix6::identity() * (o.damping * o.damping);
-            let Some(step) = jjt.lu().solve(&nalgebra::DVector::from_column_slice(e.as_slice())) else {
+            let Some(step) = jjt
+                .lu()
+                .solve(&nalgebra::DVector::from_column_slice(e.as_slice()))
+            else {
                 break;
             };
             let dq = jac.transpose() * step;
@@ -127,7 +138,12 @@ impl Chain {
 
     /// Joint positions (chain order) that put the tip at `target`
     /// (`base_from_tip`), within limits, nearest to `current`.
-    pub fn inverse(&self, target: &Isometry3<f64>, current: &[f64], options: &IkOptions) -> Result<Vec<f64>, IkError> {
+    pub fn inverse(
+        &self,
+        target: &Isometry3<f64>,
+        current: &[f64],
+        options: &IkOptions,
+    ) -> Result<Vec<f64>, IkError> {
         let n = current.len();
         if n == 0 {
             return Err(IkError::NoJoints);
@@ -135,7 +151,12 @@ impl Chain {
         // Starts: the current joints, then branch seeds (each joint at ±π/2 steps
         // for the first three, the wrist as is), nearest first.
         let mut seeds: Vec<Vec<f64>> = vec![current.to_vec()];
-        let offsets = [0.0, std::f64::consts::PI, -std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2];
+        let offsets = [
+            0.0,
+            std::f64::consts::PI,
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_2,
+        ];
         for a in offsets {
             for b in [0.0, -1.0, 1.0] {
                 for c in [0.0, -1.5, 1.5] {
@@ -152,11 +173,20 @@ impl Chain {
             }
         }
         let limits = self.limits();
-        let distance = |q: &[f64]| q.iter().zip(current).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        let distance = |q: &[f64]| {
+            q.iter()
+                .zip(current)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+        };
         let mut found: Option<Vec<f64>> = None;
         let mut best_err = (f64::INFINITY, f64::INFINITY);
         for (k, seed) in seeds.iter().enumerate() {
-            let seed: Vec<f64> = seed.iter().zip(&limits).map(|(v, (lo, hi))| v.clamp(*lo, *hi)).collect();
+            let seed: Vec<f64> = seed
+                .iter()
+                .zip(&limits)
+                .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
+                .collect();
             let (q, ep, er) = self.solve_from(target, &seed, options);
             if ep + er < best_err.0 + best_err.1 {
                 best_err = (ep, er);
@@ -206,7 +236,13 @@ mod tests {
     fn out_of_reach_is_reported_unreachable() {
         let chain = RobotProfile::builtin_ur5().chain.unwrap();
         let far = Isometry3::translation(2.0, 0.0, 0.5);
-        let e = chain.inverse(&far, &[0.0, -1.0, 1.0, -1.0, -1.5, 0.0], &IkOptions::default()).unwrap_err();
+        let e = chain
+            .inverse(
+                &far,
+                &[0.0, -1.0, 1.0, -1.0, -1.5, 0.0],
+                &IkOptions::default(),
+            )
+            .unwrap_err();
         assert!(matches!(e, IkError::Unreachable { .. }), "{e}");
     }
 }

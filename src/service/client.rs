@@ -305,3 +305,78 @@ pub fn plan_request_json(req: &proto::PlanRequest) -> serde_json::Value {
     }
     j
 }
+
+/// The loop's view of a `PlanResponse`, so that the simulator's closed loop
+/// runs through a server exactly as in-process.
+pub fn answer_from_response(
+    r: &proto::PlanResponse,
+) -> Result<crate::sim::episode::Answer, String> {
+    use crate::planner::next_view::{Rule, Trigger};
+    use crate::planner::{Grasp, NextView, Outcome, Pose};
+    let pose = |p: &Option<proto::Pose>| -> Result<Pose, String> {
+        let p = p.as_ref().ok_or("pose missing")?;
+        let t = p.position.as_ref().ok_or("position missing")?;
+        let q = p.orientation.as_ref().ok_or("orientation missing")?;
+        Ok(Pose {
+            position: [t.x, t.y, t.z],
+            orientation: [q.x, q.y, q.z, q.w],
+        })
+    };
+    let grasp = |g: &proto::Grasp| -> Result<Grasp, String> {
+        let p = pose(&g.pose)?;
+        Ok(Grasp {
+            position: p.position,
+            orientation: p.orientation,
+            opening_m: g.opening_m,
+            object_width_m: g.object_width_m,
+            delta_rad: g.delta_rad,
+            z_diff_m: g.z_diff_m,
+            score: g.score,
+            pre_grasp: pose(&g.pre_grasp)?,
+            window_y_m: [0.0, 0.0],
+        })
+    };
+    let outcome = match proto::Outcome::try_from(r.outcome) {
+        Ok(proto::Outcome::Grasp) => Outcome::Grasp {
+            grasp: grasp(r.grasp.as_ref().ok_or("grasp missing")?)?,
+            alternatives: r.alternatives.iter().map(grasp).collect::<Result<_, _>>()?,
+        },
+        Ok(proto::Outcome::NextView) => {
+            let nv = r.next_view.as_ref().ok_or("next_view missing")?;
+            let p = pose(&nv.sensor_pose)?;
+            let rule = [Rule::Tangent, Rule::Perpendicular]
+                .into_iter()
+                .find(|x| x.as_str() == nv.rule)
+                .ok_or("unknown rule")?;
+            let trigger = [
+                Trigger::NoGraspableRow,
+                Trigger::ZoneShorterThanHand,
+                Trigger::XozFailed,
+                Trigger::TooDeep,
+            ]
+            .into_iter()
+            .find(|x| x.as_str() == nv.trigger)
+            .ok_or("unknown trigger")?;
+            Outcome::NextView {
+                next_view: NextView {
+                    sensor_position: p.position,
+                    sensor_orientation: p.orientation,
+                    rule,
+                    trigger,
+                    alpha_rad: nv.alpha_rad,
+                    beta_rad: nv.beta_rad,
+                    main_plane_width_m: nv.main_plane_width_m,
+                    distance_m: nv.distance_m,
+                },
+            }
+        }
+        Ok(proto::Outcome::NoObject) => Outcome::NoObject,
+        Ok(proto::Outcome::NoGrasp) => Outcome::NoGrasp,
+        _ => return Err(format!("outcome {} is not one graspd sends", r.outcome)),
+    };
+    Ok(crate::sim::episode::Answer {
+        outcome,
+        reason: r.reason.clone(),
+        plan_ms: r.diagnostics.as_ref().map_or(0.0, |d| d.total_ms),
+    })
+}

@@ -30,6 +30,15 @@ impl Camera {
         Self::kinect_scaled(1)
     }
 
+    /// An Asus Xtion PRO Live: 640×480, f = 570 px (≈ 58° × 45°), returns to 10 m.
+    pub fn xtion() -> Self {
+        Self {
+            fx: 570.3,
+            fy: 570.3,
+            ..Self::kinect()
+        }
+    }
+
     /// The same field of view at 1/`div` of the resolution.
     pub fn kinect_scaled(div: usize) -> Self {
         let div = div.max(1);

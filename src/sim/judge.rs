@@ -56,7 +56,11 @@ impl Judgement {
     }
 }
 
-const GRID: usize = 5;
+/// Samples per pad side (a 9 × 9 grid over the pad).
+const GRID: usize = 9;
+
+/// How far a pad gives before it is pressed firmly [m].
+const PAD_COMPLIANCE_M: f64 = 0.002;
 
 fn failed(failure: Failure) -> Judgement {
     Judgement {
@@ -69,7 +73,11 @@ fn failed(failure: Failure) -> Judgement {
 
 /// Judges `grasp` (world frame) against `scene` for `gripper`.
 pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement {
-    let pose = Pose { position: grasp.position, orientation: grasp.orientation }.to_isometry();
+    let pose = Pose {
+        position: grasp.position,
+        orientation: grasp.orientation,
+    }
+    .to_isometry();
     let r = pose.rotation;
     let (x, y, z) = (r * Vector3::x(), r * Vector3::y(), r * Vector3::z());
     let tcp = Point3::from(pose.translation.vector);
@@ -99,7 +107,11 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
         let start = p - z * back;
         if let Some(hit) = scene.cast_hit(&start, &z) {
             if hit.t < back {
-                return failed(if hit.table { Failure::Table } else { Failure::Collision });
+                return failed(if hit.table {
+                    Failure::Table
+                } else {
+                    Failure::Collision
+                });
             }
         }
         // The final pose itself must be above the table top.
@@ -109,21 +121,29 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     }
 
     // 2. Closing: each pad moves towards the centre until it meets a surface.
+    // The pad is flat and slightly compliant: every pad point within
+    // PAD_COMPLIANCE_M of the first touch is in contact, and the contact
+    // normal may be any normal of that patch — at an edge, the face normal
+    // best aligned with the closing axis (the edge's normal cone).
     let contact = |side: f64| -> Option<(Point3<f64>, Vector3<f64>, bool)> {
         let dir = -x * side;
-        let mut best: Option<(f64, Point3<f64>, Vector3<f64>, bool)> = None;
+        let mut hits = Vec::with_capacity(GRID * GRID);
         for i in 0..GRID {
             for j in 0..GRID {
                 let start = tcp + x * (side * half_open) + y * (grid(i) * hw) + z * (grid(j) * hd);
                 if let Some(hit) = scene.cast_hit(&start, &dir) {
                     // Each pad travels at most to the far side of the opening.
-                    if hit.t <= 2.0 * half_open && best.is_none_or(|b| hit.t < b.0) {
-                        best = Some((hit.t, hit.point, hit.normal, hit.table));
+                    if hit.t <= 2.0 * half_open {
+                        hits.push(hit);
                     }
                 }
             }
         }
-        best.map(|b| (b.1, b.2, b.3))
+        let first = hits.iter().map(|h| h.t).fold(f64::INFINITY, f64::min);
+        let patch = hits.iter().filter(|h| h.t <= first + PAD_COMPLIANCE_M);
+        // The patch point whose normal opposes the pad's motion best.
+        let best = patch.max_by(|a, b| (-a.normal).dot(&dir).total_cmp(&(-b.normal).dot(&dir)))?;
+        Some((best.point, best.normal, best.table))
     };
     let (Some((c1, n1, t1)), Some((c2, n2, t2))) = (contact(-1.0), contact(1.0)) else {
         return failed(Failure::Miss);
@@ -148,7 +168,11 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     Judgement {
         min_mu,
         mu_grid,
-        failure: if mu_grid.is_none() { Some(Failure::Slips) } else { None },
+        failure: if mu_grid.is_none() {
+            Some(Failure::Slips)
+        } else {
+            None
+        },
         contact_width_m: width,
     }
 }
@@ -164,7 +188,10 @@ mod tests {
     fn grasp(p: [f64; 3], x: Vector3<f64>, z: Vector3<f64>, opening: f64) -> Grasp {
         let y = z.cross(&x);
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-        let iso = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), UnitQuaternion::from_rotation_matrix(&rot));
+        let iso = Isometry3::from_parts(
+            Translation3::new(p[0], p[1], p[2]),
+            UnitQuaternion::from_rotation_matrix(&rot),
+        );
         let pose = Pose::from(&iso);
         let pre = iso * Point3::new(0.0, 0.0, -0.1);
         Grasp {
@@ -175,7 +202,10 @@ mod tests {
             delta_rad: 0.0,
             z_diff_m: 0.0,
             score: 0.0,
-            pre_grasp: Pose { position: [pre.x, pre.y, pre.z], orientation: pose.orientation },
+            pre_grasp: Pose {
+                position: [pre.x, pre.y, pre.z],
+                orientation: pose.orientation,
+            },
             window_y_m: [0.0, 0.0],
         }
     }
@@ -185,7 +215,14 @@ mod tests {
     }
 
     fn box_scene() -> Scene {
-        Scene::tabletop(Shape::Box { x: 0.06, y: 0.06, z: 0.2 }, 0.0)
+        Scene::tabletop(
+            Shape::Box {
+                x: 0.06,
+                y: 0.06,
+                z: 0.2,
+            },
+            0.0,
+        )
     }
 
     #[test]
@@ -203,46 +240,81 @@ mod tests {
     #[test]
     fn a_palm_driven_into_the_object_is_a_collision() {
         let g = grasp([0.0, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
-        assert_eq!(judge(&box_scene(), &g, &gripper()).failure, Some(Failure::Collision));
+        assert_eq!(
+            judge(&box_scene(), &g, &gripper()).failure,
+            Some(Failure::Collision)
+        );
     }
 
     #[test]
     fn a_grasp_beside_the_object_misses() {
         let g = grasp([0.0, 0.2, 0.1], Vector3::y(), Vector3::x(), 0.08);
-        assert_eq!(judge(&box_scene(), &g, &gripper()).failure, Some(Failure::Miss));
+        assert_eq!(
+            judge(&box_scene(), &g, &gripper()).failure,
+            Some(Failure::Miss)
+        );
     }
 
     #[test]
     fn a_grasp_driving_into_the_table_fails_for_the_table() {
         // TCP 1 cm above the table: the pads (4 cm wide along y = up) go below it.
         let g = grasp([0.0, 0.0, 0.01], Vector3::y(), Vector3::x(), 0.08);
-        assert_eq!(judge(&box_scene(), &g, &gripper()).failure, Some(Failure::Table));
+        assert_eq!(
+            judge(&box_scene(), &g, &gripper()).failure,
+            Some(Failure::Table)
+        );
     }
 
     #[test]
     fn a_grasp_too_wide_for_the_object_fails() {
-        let scene = Scene::tabletop(Shape::Box { x: 0.06, y: 0.14, z: 0.2 }, 0.0);
+        let scene = Scene::tabletop(
+            Shape::Box {
+                x: 0.06,
+                y: 0.14,
+                z: 0.2,
+            },
+            0.0,
+        );
         // Closing across the 0.14 m side with a 0.10 m gripper.
         let g = grasp([0.0, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.10);
         let j = judge(&scene, &g, &gripper());
-        assert!(matches!(j.failure, Some(Failure::Collision | Failure::TooWide)), "{j:?}");
+        assert!(
+            matches!(j.failure, Some(Failure::Collision | Failure::TooWide)),
+            "{j:?}"
+        );
     }
 
     #[test]
     fn slanted_faces_need_more_friction() {
         // A box turned 30° about z, closed along world y: contacts on faces
         // at 30° to the closing line need μ ≥ tan 30° ≈ 0.58.
-        let scene = Scene::tabletop(Shape::Box { x: 0.05, y: 0.05, z: 0.2 }, 30f64.to_radians());
+        let scene = Scene::tabletop(
+            Shape::Box {
+                x: 0.05,
+                y: 0.05,
+                z: 0.2,
+            },
+            30f64.to_radians(),
+        );
         let g = grasp([-0.02, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.10);
         let j = judge(&scene, &g, &gripper());
-        assert!(j.failure.is_none() || j.failure == Some(Failure::Slips), "{j:?}");
+        assert!(
+            j.failure.is_none() || j.failure == Some(Failure::Slips),
+            "{j:?}"
+        );
         assert!(j.min_mu > 0.4, "{j:?}");
         assert!(!j.holds_at(0.4));
     }
 
     #[test]
     fn a_cylinder_grasped_across_its_axis_holds_at_low_friction() {
-        let scene = Scene::tabletop(Shape::Cylinder { radius: 0.035, height: 0.2 }, 0.0);
+        let scene = Scene::tabletop(
+            Shape::Cylinder {
+                radius: 0.035,
+                height: 0.2,
+            },
+            0.0,
+        );
         let g = grasp([-0.015, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
         let j = judge(&scene, &g, &gripper());
         assert_eq!(j.failure, None, "{j:?}");

@@ -5,7 +5,9 @@
 //! Built-in objects (dimensions in metres, chosen to resemble the paper's
 //! test objects): see [`Shape::builtin`].
 
+pub mod bench;
 mod camera;
+pub mod episode;
 pub mod judge;
 mod scene;
 

@@ -52,7 +52,9 @@ impl Shape {
     ///   looks towards −x, wider than the default grasp range (a two-view case);
     /// - `can`: a cylinder r 0.033 m, 0.12 m tall;
     /// - `spray`: a spray bottle, body r 0.04 m to 0.15 m, then a 0.02 m neck
-    ///   and a 0.03 m trigger head, 0.24 m tall.
+    ///   and a 0.03 m trigger head, 0.24 m tall;
+    /// - `beer`: a beer bottle, body r 0.031 m to 0.15 m, neck r 0.013 m, 0.245 m tall;
+    /// - `mayo`: a mayonnaise bottle, body r 0.038 m to 0.14 m, cap r 0.03 m, 0.19 m tall.
     pub fn builtin(name: &str) -> Option<Self> {
         Some(match name {
             "bottle" => Self::Profile(vec![
@@ -74,6 +76,18 @@ impl Shape {
                 radius: 0.033,
                 height: 0.12,
             },
+            "beer" => Self::Profile(vec![
+                (0.0, 0.031),
+                (0.15, 0.031),
+                (0.20, 0.013),
+                (0.245, 0.013),
+            ]),
+            "mayo" => Self::Profile(vec![
+                (0.0, 0.038),
+                (0.14, 0.038),
+                (0.16, 0.03),
+                (0.19, 0.03),
+            ]),
             "spray" => Self::Profile(vec![
                 (0.0, 0.04),
                 (0.15, 0.04),
@@ -87,7 +101,7 @@ impl Shape {
     }
 
     /// Names accepted by [`Shape::builtin`].
-    pub const BUILTIN: [&'static str; 5] = ["bottle", "cup", "box", "can", "spray"];
+    pub const BUILTIN: [&'static str; 7] = ["bottle", "cup", "box", "can", "spray", "beer", "mayo"];
 
     fn height(&self) -> f64 {
         match self {
@@ -157,6 +171,33 @@ impl Scene {
         s
     }
 
+    /// `shape` standing at `(x, y)` on a 1.6 × 1.2 m table whose top is the
+    /// world's z = 0 and which extends under a robot base at the origin.
+    pub fn tabletop_at(shape: &Shape, xy: [f64; 2], yaw: f64) -> Self {
+        let mut primitives = vec![Primitive::Table {
+            center: Point3::new(0.4, 0.0, 0.0),
+            half_x: 0.8,
+            half_y: 0.6,
+        }];
+        for p in shape.primitives(yaw) {
+            primitives.push(match p {
+                Primitive::Revolved { axis_xy, profile } => Primitive::Revolved {
+                    axis_xy: [axis_xy[0] + xy[0], axis_xy[1] + xy[1]],
+                    profile,
+                },
+                Primitive::Cuboid {
+                    world_from_box,
+                    half,
+                } => Primitive::Cuboid {
+                    world_from_box: Translation3::new(xy[0], xy[1], 0.0) * world_from_box,
+                    half,
+                },
+                table @ Primitive::Table { .. } => table,
+            });
+        }
+        Self { primitives }
+    }
+
     /// Height of the tallest object [m].
     pub fn objects_height(&self) -> f64 {
         self.primitives
@@ -221,11 +262,18 @@ impl Primitive {
     fn normal_at(&self, p: &Point3<f64>) -> Vector3<f64> {
         match self {
             Self::Table { .. } => Vector3::z(),
-            Self::Cuboid { world_from_box, half } => {
+            Self::Cuboid {
+                world_from_box,
+                half,
+            } => {
                 let l = world_from_box.inverse() * p;
                 // The face whose plane the point is nearest.
                 let k = (0..3)
-                    .min_by(|&a, &b| (half[a] - l[a].abs()).abs().total_cmp(&(half[b] - l[b].abs()).abs()))
+                    .min_by(|&a, &b| {
+                        (half[a] - l[a].abs())
+                            .abs()
+                            .total_cmp(&(half[b] - l[b].abs()).abs())
+                    })
                     .unwrap_or(0);
                 let mut n = Vector3::zeros();
                 n[k] = l[k].signum();
@@ -235,12 +283,18 @@ impl Primitive {
                 let (dx, dy) = (p.x - axis_xy[0], p.y - axis_xy[1]);
                 let r = (dx * dx + dy * dy).sqrt();
                 // On a flat part (cap or step) the normal is vertical.
-                let on_flat = profile.windows(2).any(|w| (w[1].0 - w[0].0).abs() < EPS && (p.z - w[0].0).abs() < 1e-7)
-                    || profile.last().is_some_and(|q| (p.z - q.0).abs() < 1e-7 && r < q.1 - 1e-7);
+                let on_flat = profile
+                    .windows(2)
+                    .any(|w| (w[1].0 - w[0].0).abs() < EPS && (p.z - w[0].0).abs() < 1e-7)
+                    || profile
+                        .last()
+                        .is_some_and(|q| (p.z - q.0).abs() < 1e-7 && r < q.1 - 1e-7);
                 if on_flat || r < 1e-12 {
                     return Vector3::z();
                 }
-                let seg = profile.windows(2).find(|w| p.z >= w[0].0 - 1e-9 && p.z <= w[1].0 + 1e-9 && w[1].0 - w[0].0 > EPS);
+                let seg = profile.windows(2).find(|w| {
+                    p.z >= w[0].0 - 1e-9 && p.z <= w[1].0 + 1e-9 && w[1].0 - w[0].0 > EPS
+                });
                 let k = seg.map_or(0.0, |w| (w[1].1 - w[0].1) / (w[1].0 - w[0].0));
                 Vector3::new(dx / r, dy / r, -k).normalize()
             }

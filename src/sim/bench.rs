@@ -1,0 +1,161 @@
+//! `graspd sim-bench`: objects × seeded random standing poses through the
+//! closed loop, with the figures of the paper's Table I (δ on XOY in rad,
+//! |Z1 − Z2| on XOZ in mm) beside views needed and judged success.
+
+use nalgebra::Point3;
+use serde::Serialize;
+
+use super::episode::{self, reachable_first_view};
+use super::{Camera, Scene, Shape};
+use crate::planner::geom::SplitMix64;
+use crate::planner::{self, Outcome};
+use crate::robot::RobotProfile;
+
+/// Per-object results.
+#[derive(Debug, Clone, Serialize)]
+pub struct ObjectRow {
+    pub object: String,
+    pub poses: usize,
+    /// Grasped from the first view / the second / later.
+    pub views_1: usize,
+    pub views_2: usize,
+    pub views_more: usize,
+    /// No grasp within the view limit (or the start pose was unreachable).
+    pub no_grasp: usize,
+    /// Judged to hold at μ = 0.5.
+    pub success_mu_05: usize,
+    /// Median of the least friction coefficient over grasps that closed.
+    pub min_mu_median: Option<f64>,
+    /// Mean δ of the final grasps [rad].
+    pub delta_rad_mean: Option<f64>,
+    /// Mean |Z1 − Z2| of the final grasps [mm].
+    pub z_diff_mm_mean: Option<f64>,
+    /// Mean planner time per view [ms].
+    pub plan_ms_mean: f64,
+    /// Why episodes without a grasp stopped (first few).
+    pub stops: Vec<String>,
+}
+
+/// Runs `poses` episodes per object.
+pub fn run(
+    objects: &[String],
+    poses: usize,
+    seed: u64,
+    max_views: usize,
+) -> Result<Vec<ObjectRow>, String> {
+    let robot = RobotProfile::builtin_ur5();
+    let camera = Camera::xtion();
+    let mut rows = Vec::new();
+    for name in objects {
+        let shape = Shape::builtin(name).ok_or_else(|| {
+            format!(
+                "--objects: {name:?} is not one of {}",
+                Shape::BUILTIN.join(", ")
+            )
+        })?;
+        let mut rng = SplitMix64::new(
+            seed ^ name
+                .bytes()
+                .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(b as u64)),
+        );
+        let mut row = ObjectRow {
+            object: name.clone(),
+            poses,
+            views_1: 0,
+            views_2: 0,
+            views_more: 0,
+            no_grasp: 0,
+            success_mu_05: 0,
+            min_mu_median: None,
+            delta_rad_mean: None,
+            z_diff_mm_mean: None,
+            plan_ms_mean: 0.0,
+            stops: Vec::new(),
+        };
+        let (mut mus, mut deltas, mut zdiffs) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut plan_ms, mut views_total) = (0.0, 0usize);
+        for _ in 0..poses {
+            let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
+            let yaw = rng.unit() * std::f64::consts::TAU;
+            let scene = Scene::tabletop_at(&shape, xy, yaw);
+            let target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
+            let q0 = match reachable_first_view(&robot, &target) {
+                Ok((_, q)) => q,
+                Err(e) => {
+                    row.no_grasp += 1;
+                    if row.stops.len() < 5 {
+                        row.stops.push(format!("start view unreachable: {e}"));
+                    }
+                    continue;
+                }
+            };
+            let mut plan = |cloud: &crate::cloud::PointCloud, pose: &nalgebra::Isometry3<f64>| {
+                Ok(planner::plan(cloud, pose, &robot.planner).into())
+            };
+            let ep = episode::run(&scene, &robot, &camera, &q0, max_views, &mut plan)?;
+            plan_ms += ep.plan_ms;
+            views_total += ep.views;
+            match (&ep.plan.outcome, ep.judgement) {
+                (Outcome::Grasp { grasp, .. }, Some(j)) => {
+                    match ep.views {
+                        1 => row.views_1 += 1,
+                        2 => row.views_2 += 1,
+                        _ => row.views_more += 1,
+                    }
+                    if j.holds_at(0.5) {
+                        row.success_mu_05 += 1;
+                    }
+                    if j.min_mu.is_finite() {
+                        mus.push(j.min_mu);
+                    }
+                    deltas.push(grasp.delta_rad);
+                    zdiffs.push(grasp.z_diff_m * 1e3);
+                }
+                _ => {
+                    row.no_grasp += 1;
+                    if let (Some(s), true) = (ep.stop, row.stops.len() < 5) {
+                        row.stops.push(s);
+                    }
+                }
+            }
+        }
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        mus.sort_by(f64::total_cmp);
+        row.min_mu_median = (!mus.is_empty()).then(|| mus[mus.len() / 2]);
+        row.delta_rad_mean = mean(&deltas);
+        row.z_diff_mm_mean = mean(&zdiffs);
+        row.plan_ms_mean = if views_total > 0 {
+            plan_ms / views_total as f64
+        } else {
+            0.0
+        };
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// The table as text, like the paper's Table I with the success figures beside it.
+pub fn table(rows: &[ObjectRow], max_views: usize) -> String {
+    let mut s = format!(
+        "| object | poses | 1 view | 2 views | >2 | no grasp (≤{max_views} views) | holds at μ=0.5 | median min-μ | XOY δ [rad] | XOZ |Z1−Z2| [mm] | plan [ms/view] |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} ({:.0} %) | {} | {} | {} | {:.2} |\n",
+            r.object,
+            r.poses,
+            r.views_1,
+            r.views_2,
+            r.views_more,
+            r.no_grasp,
+            r.success_mu_05,
+            100.0 * r.success_mu_05 as f64 / r.poses.max(1) as f64,
+            opt(r.min_mu_median, 3),
+            opt(r.delta_rad_mean, 4),
+            opt(r.z_diff_mm_mean, 3),
+            r.plan_ms_mean
+        );
+    }
+    s
+}

@@ -1,0 +1,183 @@
+//! The closed loop: a UR5 with a wrist camera looks at an object on the
+//! table, plans, follows next views (IK, move, look again) up to a view
+//! limit, and has the final grasp judged on the true geometry.
+//!
+//! The planner is a closure, so the same loop runs in-process
+//! (`planner::plan`) or through a graspd server (a gRPC call).
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use super::judge::{judge, Judgement};
+use super::{look_at, Camera, Scene};
+use crate::cloud::PointCloud;
+use crate::planner::{Outcome, Plan, Pose};
+use crate::robot::{IkOptions, RobotProfile};
+
+/// A UR5 pose with the arm up and the wrist pointing forward.
+pub const UR5_HOME: [f64; 6] = [0.0, -1.9, 1.9, -1.57, -1.57, 0.0];
+
+/// What the loop needs of a plan: the outcome, why, and the planner's time.
+/// Built from a [`Plan`] in-process, or from a `PlanResponse` over the wire.
+#[derive(Debug, Clone)]
+pub struct Answer {
+    pub outcome: Outcome,
+    pub reason: String,
+    pub plan_ms: f64,
+}
+
+impl From<Plan> for Answer {
+    fn from(p: Plan) -> Self {
+        Self {
+            outcome: p.outcome,
+            reason: p.reason,
+            plan_ms: p.diagnostics.total_ms,
+        }
+    }
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    /// Views taken (1 = grasped from the first view).
+    pub views: usize,
+    /// The last answer.
+    pub plan: Answer,
+    /// The judge's verdict on the final grasp, if there was one.
+    pub judgement: Option<Judgement>,
+    /// Planner time summed over the views [ms].
+    pub plan_ms: f64,
+    /// Why the loop stopped, when it did not end in a grasp.
+    pub stop: Option<String>,
+}
+
+/// The sensor pose `distance` from `target` at `elevation` above the table,
+/// turned by `azimuth` from the direction towards the robot's base, looking
+/// at the target with image up = world z.
+pub fn first_view(
+    target: &Point3<f64>,
+    distance: f64,
+    elevation: f64,
+    azimuth: f64,
+) -> Isometry3<f64> {
+    let horizontal = Vector3::new(target.x, target.y, 0.0);
+    let towards_base = if horizontal.norm() > 1e-6 {
+        -horizontal.normalize()
+    } else {
+        -Vector3::x()
+    };
+    let side =
+        nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), azimuth) * towards_base;
+    let eye = target + (side * elevation.cos() + Vector3::z() * elevation.sin()) * distance;
+    look_at(&eye, target, &Vector3::z())
+}
+
+/// The first reachable view of `target` among a few standard ones (from the
+/// base's side turned ±45°, ±90°, then straight from the base; 0.6 m away,
+/// 45° up), with the joints that reach it.
+pub fn reachable_first_view(
+    robot: &RobotProfile,
+    target: &Point3<f64>,
+) -> Result<(Isometry3<f64>, Vec<f64>), String> {
+    let mut last = String::new();
+    for az in [45f64, -45.0, 90.0, -90.0, 0.0] {
+        let view = first_view(target, 0.6, 45f64.to_radians(), az.to_radians());
+        match reach(robot, &view, &UR5_HOME) {
+            Ok(q) => return Ok((view, q)),
+            Err(e) => last = e,
+        }
+    }
+    Err(format!("no standard first view is reachable ({last})"))
+}
+
+/// Joints that put `robot`'s sensor at `world_from_sensor`, nearest `current`.
+pub fn reach(
+    robot: &RobotProfile,
+    world_from_sensor: &Isometry3<f64>,
+    current: &[f64],
+) -> Result<Vec<f64>, String> {
+    let chain = robot
+        .chain
+        .as_ref()
+        .ok_or("the robot has no kinematic chain")?;
+    let flange = world_from_sensor * robot.flange_from_sensor.inverse();
+    chain
+        .inverse(&flange, current, &IkOptions::default())
+        .map_err(|e| e.to_string())
+}
+
+/// Plans on a cloud seen from a sensor pose: in-process, or through a server.
+pub type Planner<'a> = dyn FnMut(&PointCloud, &Isometry3<f64>) -> Result<Answer, String> + 'a;
+
+/// Runs one episode from joints `q0`.
+pub fn run(
+    scene: &Scene,
+    robot: &RobotProfile,
+    camera: &Camera,
+    q0: &[f64],
+    max_views: usize,
+    planner: &mut Planner<'_>,
+) -> Result<Episode, String> {
+    let chain = robot
+        .chain
+        .as_ref()
+        .ok_or("the robot has no kinematic chain")?;
+    let mut q = q0.to_vec();
+    let mut plan_ms = 0.0;
+    for view in 1..=max_views.max(1) {
+        let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
+        let cloud = camera.render(scene, &world_from_sensor);
+        let plan = planner(&cloud, &world_from_sensor)?;
+        plan_ms += plan.plan_ms;
+        let next = match &plan.outcome {
+            Outcome::Grasp { grasp, .. } => {
+                let judgement = judge(scene, grasp, &robot.planner.gripper);
+                return Ok(Episode {
+                    views: view,
+                    plan,
+                    judgement: Some(judgement),
+                    plan_ms,
+                    stop: None,
+                });
+            }
+            Outcome::NextView { next_view } => Pose {
+                position: next_view.sensor_position,
+                orientation: next_view.sensor_orientation,
+            }
+            .to_isometry(),
+            Outcome::NoObject | Outcome::NoGrasp => {
+                let stop = Some(format!("{}: {}", plan.outcome.name(), plan.reason));
+                return Ok(Episode {
+                    views: view,
+                    plan,
+                    judgement: None,
+                    plan_ms,
+                    stop,
+                });
+            }
+        };
+        if view == max_views {
+            let stop = Some(format!("view limit {max_views} reached"));
+            return Ok(Episode {
+                views: view,
+                plan,
+                judgement: None,
+                plan_ms,
+                stop,
+            });
+        }
+        match reach(robot, &next, &q) {
+            Ok(solution) => q = solution,
+            Err(e) => {
+                let stop = Some(format!("next view unreachable: {e}"));
+                return Ok(Episode {
+                    views: view,
+                    plan,
+                    judgement: None,
+                    plan_ms,
+                    stop,
+                });
+            }
+        }
+    }
+    unreachable!("the loop returns on its last view")
+}
