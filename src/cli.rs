@@ -163,8 +163,8 @@ pub fn main() -> ExitCode {
                 } else {
                     print!("{}", crate::sim::bench::table(&rows, max_views));
                     for r in &rows {
-                        for s in &r.stops {
-                            eprintln!("{}: {s}", r.object);
+                        for (why, n) in &r.stops {
+                            println!("{}: {n} × {why}", r.object);
                         }
                     }
                 }

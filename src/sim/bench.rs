@@ -32,8 +32,17 @@ pub struct ObjectRow {
     pub z_diff_mm_mean: Option<f64>,
     /// Mean planner time per view [ms].
     pub plan_ms_mean: f64,
-    /// Why episodes without a grasp stopped (first few).
-    pub stops: Vec<String>,
+    /// Why episodes without a grasp stopped, with counts.
+    pub stops: Vec<(String, usize)>,
+}
+
+/// Counts a stop reason by its kind (the text before any figures).
+fn count(stops: &mut Vec<(String, usize)>, reason: String) {
+    let kind = reason.split(':').next().unwrap_or(&reason).to_string();
+    match stops.iter_mut().find(|(k, _)| *k == kind) {
+        Some((_, n)) => *n += 1,
+        None => stops.push((kind, 1)),
+    }
 }
 
 /// Runs `poses` episodes per object.
@@ -83,9 +92,7 @@ pub fn run(
                 Ok((_, q)) => q,
                 Err(e) => {
                     row.no_grasp += 1;
-                    if row.stops.len() < 5 {
-                        row.stops.push(format!("start view unreachable: {e}"));
-                    }
+                    count(&mut row.stops, format!("start view unreachable: {e}"));
                     continue;
                 }
             };
@@ -113,9 +120,7 @@ pub fn run(
                 }
                 _ => {
                     row.no_grasp += 1;
-                    if let (Some(s), true) = (ep.stop, row.stops.len() < 5) {
-                        row.stops.push(s);
-                    }
+                    count(&mut row.stops, ep.stop.unwrap_or_else(|| "no grasp".into()));
                 }
             }
         }

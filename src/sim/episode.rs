@@ -105,6 +105,34 @@ pub fn reach(
         .map_err(|e| e.to_string())
 }
 
+/// Like [`reach`], but when the pose is out of the arm's reach, tries the same
+/// view from closer along its optical axis, down to `min_range` [m] from
+/// the point it looks at — the view direction, which is what the next-view
+/// rule chose, is kept; only R shrinks, within the sensor's valid range.
+pub fn reach_along_ray(
+    robot: &RobotProfile,
+    view: &Isometry3<f64>,
+    range_m: f64,
+    current: &[f64],
+    min_range_m: f64,
+) -> Result<Vec<f64>, String> {
+    let first = reach(robot, view, current);
+    if first.is_ok() {
+        return first;
+    }
+    let axis = view.rotation * Vector3::z();
+    let mut closer = 0.05;
+    while range_m - closer >= min_range_m - 1e-9 {
+        let mut v = *view;
+        v.translation.vector += axis * closer;
+        if let Ok(q) = reach(robot, &v, current) {
+            return Ok(q);
+        }
+        closer += 0.05;
+    }
+    first
+}
+
 /// Plans on a cloud seen from a sensor pose: in-process, or through a server.
 pub type Planner<'a> = dyn FnMut(&PointCloud, &Isometry3<f64>) -> Result<Answer, String> + 'a;
 
@@ -128,7 +156,7 @@ pub fn run(
         let cloud = camera.render(scene, &world_from_sensor);
         let plan = planner(&cloud, &world_from_sensor)?;
         plan_ms += plan.plan_ms;
-        let next = match &plan.outcome {
+        let (next, range_m) = match &plan.outcome {
             Outcome::Grasp { grasp, .. } => {
                 let judgement = judge(scene, grasp, &robot.planner.gripper);
                 return Ok(Episode {
@@ -139,11 +167,14 @@ pub fn run(
                     stop: None,
                 });
             }
-            Outcome::NextView { next_view } => Pose {
-                position: next_view.sensor_position,
-                orientation: next_view.sensor_orientation,
-            }
-            .to_isometry(),
+            Outcome::NextView { next_view } => (
+                Pose {
+                    position: next_view.sensor_position,
+                    orientation: next_view.sensor_orientation,
+                }
+                .to_isometry(),
+                next_view.distance_m,
+            ),
             Outcome::NoObject | Outcome::NoGrasp => {
                 let stop = Some(format!("{}: {}", plan.outcome.name(), plan.reason));
                 return Ok(Episode {
@@ -165,7 +196,7 @@ pub fn run(
                 stop,
             });
         }
-        match reach(robot, &next, &q) {
+        match reach_along_ray(robot, &next, range_m, &q, robot.planner.sensor.min_range_m) {
             Ok(solution) => q = solution,
             Err(e) => {
                 let stop = Some(format!("next view unreachable: {e}"));
