@@ -56,12 +56,7 @@ pub fn run(
     let camera = Camera::xtion();
     let mut rows = Vec::new();
     for name in objects {
-        let shape = Shape::builtin(name).ok_or_else(|| {
-            format!(
-                "--objects: {name:?} is not one of {}",
-                Shape::BUILTIN.join(", ")
-            )
-        })?;
+        let shape = Shape::load(name).map_err(|e| format!("--objects: {e}"))?;
         let mut rng = SplitMix64::new(
             seed ^ name
                 .bytes()
@@ -134,6 +129,9 @@ pub fn run(
         } else {
             0.0
         };
+        row.object = std::path::Path::new(name)
+            .file_stem()
+            .map_or(name.clone(), |s| s.to_string_lossy().into_owned());
         rows.push(row);
     }
     Ok(rows)

@@ -60,10 +60,12 @@ impl Camera {
     pub fn render(&self, scene: &Scene, world_from_sensor: &Isometry3<f64>) -> PointCloud {
         let origin = Point3::from(world_from_sensor.translation.vector);
         let rot = world_from_sensor.rotation;
-        let mut rng = self.noise_seed.map(SplitMix64::new);
-        let mut points = Vec::with_capacity(self.width * self.height);
-        for v in 0..self.height {
-            for u in 0..self.width {
+        let row = |v: usize, out: &mut [[f32; 3]]| {
+            // Noise per row from its own seed: the image is the same for any thread count.
+            let mut rng = self
+                .noise_seed
+                .map(|s| SplitMix64::new(s ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+            for (u, px) in out.iter_mut().enumerate() {
                 let d_sensor = Vector3::new(
                     (u as f64 - self.cx) / self.fx,
                     (v as f64 - self.cy) / self.fy,
@@ -71,13 +73,10 @@ impl Camera {
                 );
                 let d_world = rot * d_sensor;
                 // With an unnormalised direction whose sensor z is 1, t is the depth.
-                let p = match scene.cast(&origin, &d_world) {
+                *px = match scene.cast(&origin, &d_world) {
                     Some(t) if t <= self.max_depth_m => {
                         let z = match rng.as_mut() {
-                            Some(r) => {
-                                let sigma = 0.0012 + 0.0019 * (t - 0.4).powi(2);
-                                t + sigma * r.normal()
-                            }
+                            Some(r) => t + (0.0012 + 0.0019 * (t - 0.4).powi(2)) * r.normal(),
                             None => t,
                         };
                         let q = d_sensor * z;
@@ -85,9 +84,23 @@ impl Camera {
                     }
                     _ => [f32::NAN; 3],
                 };
-                points.push(p);
             }
-        }
+        };
+        let mut points = vec![[f32::NAN; 3]; self.width * self.height];
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(self.height.max(1));
+        let rows_per = self.height.div_ceil(threads.max(1)).max(1);
+        std::thread::scope(|s| {
+            for (k, band) in points.chunks_mut(rows_per * self.width.max(1)).enumerate() {
+                let row = &row;
+                s.spawn(move || {
+                    for (i, out) in band.chunks_mut(self.width.max(1)).enumerate() {
+                        row(k * rows_per + i, out);
+                    }
+                });
+            }
+        });
         PointCloud {
             points,
             width: self.width,

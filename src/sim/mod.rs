@@ -9,6 +9,7 @@ pub mod bench;
 mod camera;
 pub mod episode;
 pub mod judge;
+pub mod mesh;
 mod scene;
 
 pub use camera::{look_at, Camera};

@@ -3,6 +3,8 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
+use super::mesh::Mesh;
+
 /// A primitive surface in the world frame.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Primitive {
@@ -24,6 +26,8 @@ pub enum Primitive {
         world_from_box: Isometry3<f64>,
         half: Vector3<f64>,
     },
+    /// A triangle mesh, vertices in the world frame.
+    Mesh(std::sync::Arc<Mesh>),
 }
 
 /// A built-in object, dimensions in metres.
@@ -40,6 +44,8 @@ pub enum Shape {
         profile: Vec<(f64, f64)>,
         handle: Vector3<f64>,
     },
+    /// A triangle mesh (e.g. a YCB object), standing as stored: z up.
+    Mesh(std::sync::Arc<Mesh>),
 }
 
 impl Shape {
@@ -100,6 +106,20 @@ impl Shape {
         })
     }
 
+    /// A built-in name, or a path to an OBJ mesh (metres, z up).
+    pub fn load(name: &str) -> Result<Self, String> {
+        if name.to_ascii_lowercase().ends_with(".obj") {
+            return Mesh::from_obj(std::path::Path::new(name))
+                .map(|m| Self::Mesh(std::sync::Arc::new(m)));
+        }
+        Self::builtin(name).ok_or_else(|| {
+            format!(
+                "{name:?} is not one of {} nor an .obj path",
+                Self::BUILTIN.join(", ")
+            )
+        })
+    }
+
     /// Names accepted by [`Shape::builtin`].
     pub const BUILTIN: [&'static str; 7] = ["bottle", "cup", "box", "can", "spray", "beer", "mayo"];
 
@@ -108,6 +128,10 @@ impl Shape {
             Self::Cylinder { height, .. } => *height,
             Self::Box { z, .. } => *z,
             Self::Profile(p) | Self::Cup { profile: p, .. } => p.last().map_or(0.0, |q| q.0),
+            Self::Mesh(m) => {
+                let (lo, hi) = m.bounds();
+                hi.z - lo.z
+            }
         }
     }
 
@@ -127,6 +151,14 @@ impl Shape {
                 axis_xy: [0.0, 0.0],
                 profile: p.clone(),
             }],
+            Self::Mesh(m) => {
+                // Centre the footprint on the origin, stand it on z = 0, turn by yaw.
+                let (lo, hi) = m.bounds();
+                let c = Vector3::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0, lo.z);
+                vec![Primitive::Mesh(std::sync::Arc::new(
+                    m.mapped(|p| Point3::from(rot * (p.coords - c))),
+                ))]
+            }
             Self::Cup { profile, handle } => {
                 let r_mid = profile.iter().map(|q| q.1).fold(0.0, f64::max);
                 let h = self.height();
@@ -192,6 +224,9 @@ impl Scene {
                     world_from_box: Translation3::new(xy[0], xy[1], 0.0) * world_from_box,
                     half,
                 },
+                Primitive::Mesh(m) => Primitive::Mesh(std::sync::Arc::new(
+                    m.mapped(|p| Point3::new(p.x + xy[0], p.y + xy[1], p.z)),
+                )),
                 table @ Primitive::Table { .. } => table,
             });
         }
@@ -209,6 +244,7 @@ impl Scene {
                     world_from_box,
                     half,
                 } => world_from_box.translation.vector.z + half.z,
+                Primitive::Mesh(m) => m.bounds().1.z,
             })
             .fold(0.0, f64::max)
     }
@@ -232,7 +268,10 @@ impl Scene {
             .min_by(|a, b| a.1.total_cmp(&b.1))?;
         let prim = &self.primitives[k];
         let p = origin + dir * t;
-        let mut n = prim.normal_at(&p);
+        let mut n = match prim {
+            Primitive::Mesh(m) => m.cast(origin, dir).map_or(Vector3::z(), |h| h.1),
+            other => other.normal_at(&p),
+        };
         if n.dot(dir) > 0.0 {
             n = -n;
         }
@@ -261,7 +300,7 @@ impl Primitive {
     /// Outward unit normal at a surface point `p` (world frame).
     fn normal_at(&self, p: &Point3<f64>) -> Vector3<f64> {
         match self {
-            Self::Table { .. } => Vector3::z(),
+            Self::Table { .. } | Self::Mesh(_) => Vector3::z(),
             Self::Cuboid {
                 world_from_box,
                 half,
@@ -317,6 +356,7 @@ impl Primitive {
                     .then_some(t)
             }
             Self::Revolved { axis_xy, profile } => cast_revolved(o, d, *axis_xy, profile),
+            Self::Mesh(m) => m.cast(o, d).map(|h| h.0),
             Self::Cuboid {
                 world_from_box,
                 half,

@@ -1,0 +1,275 @@
+//! Triangle meshes for scenes: an OBJ reader (vertices and faces; polygons
+//! fanned into triangles) and a bounding-volume hierarchy for ray casting.
+//! Units are the file's; YCB meshes are in metres, z up.
+
+use std::path::Path;
+
+use nalgebra::{Point3, Vector3};
+
+/// A triangle mesh with its BVH, in the world frame once placed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mesh {
+    pub vertices: Vec<Point3<f64>>,
+    pub triangles: Vec<[u32; 3]>,
+    nodes: Vec<Node>,
+    /// Triangle indices in BVH leaf order.
+    order: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Node {
+    lo: Point3<f64>,
+    hi: Point3<f64>,
+    /// Leaf: `count > 0`, triangles `order[first..first + count]`;
+    /// inner: children at `first` and `first + 1`.
+    first: u32,
+    count: u32,
+}
+
+const LEAF: usize = 4;
+
+impl Mesh {
+    /// Reads `v` and `f` lines of an OBJ file.
+    pub fn from_obj(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::parse_obj(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn parse_obj(text: &str) -> Result<Self, String> {
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            let mut it = line.split_whitespace();
+            match it.next() {
+                Some("v") => {
+                    let c: Vec<f64> = it
+                        .take(3)
+                        .map(|s| s.parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|_| format!("line {}: bad vertex", n + 1))?;
+                    if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
+                        return Err(format!("line {}: a vertex needs 3 finite numbers", n + 1));
+                    }
+                    vertices.push(Point3::new(c[0], c[1], c[2]));
+                }
+                Some("f") => {
+                    let idx: Vec<u32> = it
+                        .map(|s| {
+                            let i: i64 = s
+                                .split('/')
+                                .next()
+                                .unwrap_or("")
+                                .parse()
+                                .map_err(|_| format!("line {}: bad face index {s:?}", n + 1))?;
+                            let k = if i < 0 {
+                                vertices.len() as i64 + i
+                            } else {
+                                i - 1
+                            };
+                            if k < 0 || k >= vertices.len() as i64 {
+                                return Err(format!("line {}: face index {i} out of range", n + 1));
+                            }
+                            Ok(k as u32)
+                        })
+                        .collect::<Result<_, String>>()?;
+                    for k in 1..idx.len().saturating_sub(1) {
+                        triangles.push([idx[0], idx[k], idx[k + 1]]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if triangles.is_empty() {
+            return Err("no faces".into());
+        }
+        Ok(Self::new(vertices, triangles))
+    }
+
+    /// Builds the BVH.
+    pub fn new(vertices: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Self {
+        let mut m = Self {
+            vertices,
+            triangles,
+            nodes: Vec::new(),
+            order: Vec::new(),
+        };
+        m.build();
+        m
+    }
+
+    /// The same mesh with every vertex mapped by `f` (BVH rebuilt).
+    pub fn mapped(&self, f: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {
+        Self::new(
+            self.vertices.iter().map(f).collect(),
+            self.triangles.clone(),
+        )
+    }
+
+    /// Axis-aligned bounds of the vertices.
+    pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
+        self.vertices.iter().fold(
+            (
+                Point3::from(Vector3::repeat(f64::INFINITY)),
+                Point3::from(Vector3::repeat(f64::NEG_INFINITY)),
+            ),
+            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+        )
+    }
+
+    fn tri_bounds(&self, t: u32) -> (Point3<f64>, Point3<f64>) {
+        let [a, b, c] = self.triangles[t as usize].map(|i| self.vertices[i as usize]);
+        (a.inf(&b).inf(&c), a.sup(&b).sup(&c))
+    }
+
+    fn build(&mut self) {
+        self.order = (0..self.triangles.len() as u32).collect();
+        self.nodes = vec![Node {
+            lo: Point3::origin(),
+            hi: Point3::origin(),
+            first: 0,
+            count: 0,
+        }];
+        let centroids: Vec<Point3<f64>> = (0..self.triangles.len() as u32)
+            .map(|t| {
+                let (lo, hi) = self.tri_bounds(t);
+                nalgebra::center(&lo, &hi)
+            })
+            .collect();
+        let mut stack = vec![(0usize, 0usize, self.triangles.len())];
+        while let Some((node, start, end)) = stack.pop() {
+            let (mut lo, mut hi) = (
+                Point3::from(Vector3::repeat(f64::INFINITY)),
+                Point3::from(Vector3::repeat(f64::NEG_INFINITY)),
+            );
+            let (mut clo, mut chi) = (lo, hi);
+            for &t in &self.order[start..end] {
+                let (a, b) = self.tri_bounds(t);
+                lo = lo.inf(&a);
+                hi = hi.sup(&b);
+                clo = clo.inf(&centroids[t as usize]);
+                chi = chi.sup(&centroids[t as usize]);
+            }
+            self.nodes[node].lo = lo;
+            self.nodes[node].hi = hi;
+            if end - start <= LEAF {
+                self.nodes[node].first = start as u32;
+                self.nodes[node].count = (end - start) as u32;
+                continue;
+            }
+            let ext = chi - clo;
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            let mid = (start + end) / 2;
+            self.order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
+                centroids[a as usize][axis].total_cmp(&centroids[b as usize][axis])
+            });
+            let left = self.nodes.len();
+            self.nodes.push(Node {
+                lo,
+                hi,
+                first: 0,
+                count: 0,
+            });
+            self.nodes.push(Node {
+                lo,
+                hi,
+                first: 0,
+                count: 0,
+            });
+            self.nodes[node].first = left as u32;
+            self.nodes[node].count = 0;
+            stack.push((left, start, mid));
+            stack.push((left + 1, mid, end));
+        }
+    }
+
+    /// The nearest hit `t > 0` of `o + t·d` and the hit triangle's unit normal.
+    pub fn cast(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
+        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let mut best: Option<(f64, u32)> = None;
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            let (mut t0, mut t1) = (0.0f64, best.map_or(f64::INFINITY, |b| b.0));
+            let mut hit = true;
+            for k in 0..3 {
+                let a = (node.lo[k] - o[k]) * inv[k];
+                let b = (node.hi[k] - o[k]) * inv[k];
+                let (a, b) = if a <= b { (a, b) } else { (b, a) };
+                t0 = t0.max(a);
+                t1 = t1.min(b);
+                if t0 > t1 || t0.is_nan() {
+                    hit = false;
+                    break;
+                }
+            }
+            if !hit {
+                continue;
+            }
+            if node.count > 0 {
+                for &t in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                    if let Some(tt) = self.intersect(t, o, d) {
+                        if best.is_none_or(|b| tt < b.0) {
+                            best = Some((tt, t));
+                        }
+                    }
+                }
+            } else {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+            }
+        }
+        let (t, tri) = best?;
+        let [a, b, c] = self.triangles[tri as usize].map(|i| self.vertices[i as usize]);
+        Some((t, (b - a).cross(&(c - a)).normalize()))
+    }
+
+    /// Möller–Trumbore.
+    fn intersect(&self, tri: u32, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+        let [a, b, c] = self.triangles[tri as usize].map(|i| self.vertices[i as usize]);
+        let (e1, e2) = (b - a, c - a);
+        let p = d.cross(&e2);
+        let det = e1.dot(&p);
+        if det.abs() < 1e-14 {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let s = o - a;
+        let u = s.dot(&p) * inv;
+        if !(0.0..=1.0).contains(&u) {
+            return None;
+        }
+        let q = s.cross(&e1);
+        let v = d.dot(&q) * inv;
+        if v < 0.0 || u + v > 1.0 {
+            return None;
+        }
+        let t = e2.dot(&q) * inv;
+        (t > 1e-9).then_some(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cube_from_obj_is_hit_on_its_faces() {
+        let obj = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+                   f 1 2 3 4\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\nf 3 7 8 4\nf 4 8 5 1\n";
+        let m = Mesh::parse_obj(obj).unwrap();
+        assert_eq!(m.triangles.len(), 12);
+        let (t, n) = m.cast(&Point3::new(-1.0, 0.5, 0.5), &Vector3::x()).unwrap();
+        assert!((t - 1.0).abs() < 1e-12);
+        assert!(n.x.abs() > 0.999);
+        assert!(m
+            .cast(&Point3::new(-1.0, 2.0, 0.5), &Vector3::x())
+            .is_none());
+        assert!(Mesh::parse_obj("v 0 0 0\nf 1 2 3\n").is_err());
+    }
+}
