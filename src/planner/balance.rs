@@ -147,6 +147,10 @@ pub fn xoz(window: &Window, contour: &Contour, points: &[Point3<f64>], band: f64
 #[serde(tag = "verdict", rename_all = "snake_case")]
 pub enum Verdict {
     Accepted,
+    /// Stage F: δ above `search.max_delta_rad`.
+    NotParallel {
+        delta_rad: f64,
+    },
     /// Stage G: |Z1 − Z2| ≥ Z_max.
     XozFailed {
         z_diff_m: f64,
@@ -203,6 +207,17 @@ pub fn evaluate(
     config: &PlannerConfig,
 ) -> Evaluated {
     let g = &config.gripper;
+    if window.delta_rad > config.search.max_delta_rad {
+        let verdict = Verdict::NotParallel {
+            delta_rad: window.delta_rad,
+        };
+        return Evaluated {
+            window,
+            xoz: None,
+            hand: None,
+            verdict,
+        };
+    }
     let Some(x) = xoz(&window, contour, object, config.search.boundary_band_m) else {
         return Evaluated {
             window,

@@ -152,6 +152,10 @@ pub struct SearchConfig {
     pub min_width_m: f64,
     /// Z_max: largest |Z1 − Z2| accepted by the XOZ check [m].
     pub z_diff_max_m: f64,
+    /// Largest δ accepted on XOY [rad]: sides further from parallel than this
+    /// squeeze the object out of the grasp (the paper ranks by δ; it gives no
+    /// bound).
+    pub max_delta_rad: f64,
     /// Points within this distance of a row's extreme are boundary points [m].
     pub boundary_band_m: f64,
     /// Tie-break: δ penalty per metre of window-centre offset from the
@@ -167,6 +171,7 @@ impl Default for SearchConfig {
             row_step_m: 0.005,
             min_width_m: 0.005,
             z_diff_max_m: 0.008,
+            max_delta_rad: 0.35,
             boundary_band_m: 0.006,
             center_weight_rad_per_m: 0.1,
             max_alternatives: 5,
@@ -371,6 +376,11 @@ impl PlannerConfig {
         positive("search.row_step_m", r.row_step_m, 0.1)?;
         non_negative("search.min_width_m", r.min_width_m, 1.0)?;
         positive("search.z_diff_max_m", r.z_diff_max_m, 1.0)?;
+        positive(
+            "search.max_delta_rad",
+            r.max_delta_rad,
+            std::f64::consts::PI,
+        )?;
         positive("search.boundary_band_m", r.boundary_band_m, 0.1)?;
         non_negative(
             "search.center_weight_rad_per_m",

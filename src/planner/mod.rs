@@ -264,6 +264,7 @@ fn plan_inner(
             Verdict::Accepted => accepted.push(evaluated.len()),
             Verdict::XozFailed { .. } => d.windows_xoz_failed += 1,
             Verdict::FingersTooShort { .. } => d.windows_too_deep += 1,
+            Verdict::NotParallel { .. } => d.windows_not_parallel += 1,
             _ => d.windows_colliding += 1,
         }
         evaluated.push(e);
@@ -310,6 +311,8 @@ fn plan_inner(
             Some(Trigger::XozFailed)
         } else if d.windows_too_deep > 0 {
             Some(Trigger::TooDeep)
+        } else if d.windows_not_parallel > 0 {
+            Some(Trigger::XoyFailed)
         } else {
             None
         };
@@ -468,6 +471,14 @@ fn trigger_reason(
             zone.longest_run_m(contour.step),
             g.hand_width_m
         ),
+        Trigger::XoyFailed => format!(
+            "no window's sides are within {:.3} rad of parallel (best δ = {:.3} rad)",
+            config.search.max_delta_rad,
+            evaluated
+                .iter()
+                .map(|e| e.window.delta_rad)
+                .fold(f64::INFINITY, f64::min)
+        ),
         Trigger::TooDeep => {
             let needed = evaluated
                 .iter()
@@ -524,7 +535,7 @@ fn summarize_rejections(evaluated: &[Evaluated]) -> String {
             Verdict::Cloud { .. } => cloud += 1,
             Verdict::FingersTooShort { .. } => short += 1,
             Verdict::NoBoundary => none += 1,
-            Verdict::Accepted | Verdict::XozFailed { .. } => {}
+            Verdict::Accepted | Verdict::XozFailed { .. } | Verdict::NotParallel { .. } => {}
         }
     }
     format!("{table} into the table, {cloud} through other points, {short} with fingers too short, {none} without boundary points")

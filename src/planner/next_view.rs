@@ -47,6 +47,8 @@ pub enum Trigger {
     ZoneShorterThanHand,
     /// Stage G: every window failed |Z1 − Z2| < Z_max.
     XozFailed,
+    /// Stage F: no window's sides are near enough to parallel.
+    XoyFailed,
     /// Every window passed G, but the object's sides lie deeper along the
     /// approach than the fingers reach: another side may be shallower.
     TooDeep,
@@ -60,6 +62,7 @@ impl Trigger {
             Self::ZoneShorterThanHand => "zone_shorter_than_hand",
             Self::XozFailed => "xoz_failed",
             Self::TooDeep => "too_deep",
+            Self::XoyFailed => "xoy_failed",
         }
     }
 }

@@ -164,6 +164,8 @@ pub struct Diagnostics {
     pub graspable_rows: usize,
     pub windows: usize,
     pub windows_xoz_failed: usize,
+    /// Windows whose δ exceeds `search.max_delta_rad`.
+    pub windows_not_parallel: usize,
     /// Windows whose sides lie deeper (along the approach) than the fingers reach.
     pub windows_too_deep: usize,
     pub windows_colliding: usize,
