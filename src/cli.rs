@@ -52,6 +52,9 @@ enum Command {
         /// Views before giving up (the paper needs at most two).
         #[arg(long, default_value_t = 2)]
         max_views: usize,
+        /// Kinect-class sensor noise (axial, disparity steps, grazing and range dropouts).
+        #[arg(long)]
+        noise: bool,
         #[arg(long)]
         json: bool,
     },
@@ -150,11 +153,12 @@ pub fn main() -> ExitCode {
             poses,
             seed,
             max_views,
+            noise,
             json,
         } => {
             let objects =
                 objects.unwrap_or_else(|| Shape::BUILTIN.iter().map(|s| s.to_string()).collect());
-            crate::sim::bench::run(&objects, poses, seed, max_views).and_then(|rows| {
+            crate::sim::bench::run(&objects, poses, seed, max_views, noise).and_then(|rows| {
                 if json {
                     println!(
                         "{}",

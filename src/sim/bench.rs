@@ -51,9 +51,13 @@ pub fn run(
     poses: usize,
     seed: u64,
     max_views: usize,
+    noise: bool,
 ) -> Result<Vec<ObjectRow>, String> {
     let robot = RobotProfile::builtin_ur5();
-    let camera = Camera::xtion();
+    let camera = Camera {
+        noise: noise.then(|| super::Noise::kinect(seed)),
+        ..Camera::xtion()
+    };
     let mut rows = Vec::new();
     for name in objects {
         let shape = Shape::load(name).map_err(|e| format!("--objects: {e}"))?;

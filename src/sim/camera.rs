@@ -19,9 +19,41 @@ pub struct Camera {
     pub cy: f64,
     /// Returns beyond this depth are dropped [m].
     pub max_depth_m: f64,
-    /// Seed for Kinect-class axial noise σ(z) = 0.0012 + 0.0019 (z − 0.4)² m
-    /// (Nguyen, Izadi and Lovell 2012); `None` renders exact depth.
-    pub noise_seed: Option<u64>,
+    /// Kinect-class sensor noise; `None` renders exact depth.
+    pub noise: Option<Noise>,
+}
+
+/// A Kinect v1 / Xtion-class depth error model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Noise {
+    /// Seed of the per-row random generators.
+    pub seed: u64,
+    /// Axial Gaussian noise σ(z) = 0.0012 + 0.0019 (z − 0.4)² m (Nguyen, Izadi
+    /// and Lovell 2012).
+    pub axial: bool,
+    /// Disparity quantisation: depth from disparity in steps of 1/8 px with a
+    /// 0.075 m baseline at the camera's focal length.
+    pub quantise_disparity: bool,
+    /// Returns where the ray meets the surface more obliquely than this
+    /// (angle to the normal) are dropped [rad].
+    pub grazing_limit_rad: f64,
+    /// The valid range: returns outside it are dropped [m].
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+}
+
+impl Noise {
+    /// All effects on, Kinect-class values (grazing beyond 80°, 0.5–3.5 m).
+    pub fn kinect(seed: u64) -> Self {
+        Self {
+            seed,
+            axial: true,
+            quantise_disparity: true,
+            grazing_limit_rad: 80f64.to_radians(),
+            min_range_m: 0.5,
+            max_range_m: 3.5,
+        }
+    }
 }
 
 impl Camera {
@@ -51,7 +83,7 @@ impl Camera {
             cx: (640.0 / s - 1.0) / 2.0,
             cy: (480.0 / s - 1.0) / 2.0,
             max_depth_m: 10.0,
-            noise_seed: None,
+            noise: None,
         }
     }
 
@@ -63,8 +95,8 @@ impl Camera {
         let row = |v: usize, out: &mut [[f32; 3]]| {
             // Noise per row from its own seed: the image is the same for any thread count.
             let mut rng = self
-                .noise_seed
-                .map(|s| SplitMix64::new(s ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+                .noise
+                .map(|n| SplitMix64::new(n.seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
             for (u, px) in out.iter_mut().enumerate() {
                 let d_sensor = Vector3::new(
                     (u as f64 - self.cx) / self.fx,
@@ -73,12 +105,29 @@ impl Camera {
                 );
                 let d_world = rot * d_sensor;
                 // With an unnormalised direction whose sensor z is 1, t is the depth.
-                *px = match scene.cast(&origin, &d_world) {
-                    Some(t) if t <= self.max_depth_m => {
-                        let z = match rng.as_mut() {
-                            Some(r) => t + (0.0012 + 0.0019 * (t - 0.4).powi(2)) * r.normal(),
-                            None => t,
-                        };
+                let depth = match (&self.noise, rng.as_mut()) {
+                    (Some(n), Some(r)) => scene.cast_hit(&origin, &d_world).and_then(|hit| {
+                        let cos = hit.normal.dot(&d_world).abs() / d_world.norm();
+                        if cos < n.grazing_limit_rad.cos()
+                            || hit.t < n.min_range_m
+                            || hit.t > n.max_range_m
+                        {
+                            return None;
+                        }
+                        let mut z = hit.t;
+                        if n.axial {
+                            z += (0.0012 + 0.0019 * (z - 0.4).powi(2)) * r.normal();
+                        }
+                        if n.quantise_disparity {
+                            let bf = 0.075 * self.fx;
+                            z = bf / ((bf / z * 8.0).round() / 8.0);
+                        }
+                        Some(z)
+                    }),
+                    _ => scene.cast(&origin, &d_world),
+                };
+                *px = match depth {
+                    Some(z) if z <= self.max_depth_m && z > 0.0 => {
                         let q = d_sensor * z;
                         [q.x as f32, q.y as f32, q.z as f32]
                     }
@@ -148,6 +197,57 @@ mod tests {
         for p in finite {
             assert!((p[2] - 0.5).abs() < 1e-6, "{p:?}");
         }
+    }
+
+    #[test]
+    fn noise_is_seeded_bounded_and_drops_grazing_returns() {
+        let scene = Scene::table_only();
+        // Looking at the table at 85° from its normal: every return grazes.
+        let eye = Point3::new(0.0, 0.0, 0.08);
+        let grazing = look_at(&eye, &Point3::new(1.0, 0.0, 0.0), &Vector3::z());
+        let cam = Camera {
+            noise: Some(Noise::kinect(3)),
+            ..Camera::kinect_scaled(8)
+        };
+        let c = cam.render(&scene, &grazing);
+        let kept = c.points.iter().filter(|p| p[2].is_finite()).count();
+        let exact = Camera::kinect_scaled(8)
+            .render(&scene, &grazing)
+            .points
+            .iter()
+            .filter(|p| p[2].is_finite())
+            .count();
+        assert!(
+            kept < exact / 2,
+            "grazing returns dropped: {kept} of {exact}"
+        );
+        // Face-on at 1 m: noisy but within a few σ, quantised, and reproducible.
+        let pose = look_at(
+            &Point3::new(0.0, 0.0, 1.0),
+            &Point3::origin(),
+            &Vector3::x(),
+        );
+        let a = cam.render(&scene, &pose);
+        let b = cam.render(&scene, &pose);
+        let bits = |c: &PointCloud| {
+            c.points
+                .iter()
+                .flat_map(|p| p.map(f32::to_bits))
+                .collect::<Vec<u32>>()
+        };
+        assert!(bits(&a) == bits(&b), "same seed, same image");
+        let zs: Vec<f32> = a
+            .points
+            .iter()
+            .map(|p| p[2])
+            .filter(|z| z.is_finite())
+            .collect();
+        assert!(!zs.is_empty());
+        assert!(
+            zs.iter().all(|z| (z - 1.0).abs() < 0.03),
+            "σ(1 m) ≈ 1.9 mm plus quantisation"
+        );
+        assert!(zs.iter().any(|z| (z - 1.0).abs() > 1e-4), "noise is on");
     }
 
     #[test]

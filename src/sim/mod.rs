@@ -12,7 +12,7 @@ pub mod judge;
 pub mod mesh;
 mod scene;
 
-pub use camera::{look_at, Camera};
+pub use camera::{look_at, Camera, Noise};
 pub use scene::{Hit, Primitive, Scene, Shape};
 
 use nalgebra::{Isometry3, Point3, Vector3};
