@@ -55,6 +55,9 @@ enum Command {
         /// Kinect-class sensor noise (axial, disparity steps, grazing and range dropouts).
         #[arg(long)]
         noise: bool,
+        /// Objects lying on their side instead of standing.
+        #[arg(long)]
+        lying: bool,
         #[arg(long)]
         json: bool,
     },
@@ -154,26 +157,29 @@ pub fn main() -> ExitCode {
             seed,
             max_views,
             noise,
+            lying,
             json,
         } => {
             let objects =
                 objects.unwrap_or_else(|| Shape::BUILTIN.iter().map(|s| s.to_string()).collect());
-            crate::sim::bench::run(&objects, poses, seed, max_views, noise).and_then(|rows| {
-                if json {
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-                    );
-                } else {
-                    print!("{}", crate::sim::bench::table(&rows, max_views));
-                    for r in &rows {
-                        for (why, n) in &r.stops {
-                            println!("{}: {n} × {why}", r.object);
+            crate::sim::bench::run(&objects, poses, seed, max_views, noise, lying).and_then(
+                |rows| {
+                    if json {
+                        println!(
+                            "{}",
+                            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+                        );
+                    } else {
+                        print!("{}", crate::sim::bench::table(&rows, max_views));
+                        for r in &rows {
+                            for (why, n) in &r.stops {
+                                println!("{}: {n} × {why}", r.object);
+                            }
                         }
                     }
-                }
-                Ok(())
-            })
+                    Ok(())
+                },
+            )
         }
     };
     match result {

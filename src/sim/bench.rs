@@ -52,6 +52,7 @@ pub fn run(
     seed: u64,
     max_views: usize,
     noise: bool,
+    lying: bool,
 ) -> Result<Vec<ObjectRow>, String> {
     let robot = RobotProfile::builtin_ur5();
     let camera = Camera {
@@ -61,6 +62,7 @@ pub fn run(
     let mut rows = Vec::new();
     for name in objects {
         let shape = Shape::load(name).map_err(|e| format!("--objects: {e}"))?;
+        let shape = if lying { shape.lying() } else { shape };
         let mut rng = SplitMix64::new(
             seed ^ name
                 .bytes()

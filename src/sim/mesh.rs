@@ -29,6 +29,135 @@ struct Node {
 const LEAF: usize = 4;
 
 impl Mesh {
+    /// Reads a binary or ASCII STL file.
+    pub fn from_stl(path: &Path) -> Result<Self, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::parse_stl(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses STL bytes: binary when the triangle count matches the size,
+    /// else ASCII (`vertex x y z` lines, three per facet).
+    pub fn parse_stl(bytes: &[u8]) -> Result<Self, String> {
+        let mut vertices = Vec::new();
+        if bytes.len() >= 84 {
+            let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+            if bytes.len() == 84 + n.saturating_mul(50) {
+                for k in 0..n {
+                    let t = &bytes[84 + 50 * k..];
+                    for v in 0..3 {
+                        let c = |i: usize| {
+                            let at = 12 + 12 * v + 4 * i;
+                            f32::from_le_bytes([t[at], t[at + 1], t[at + 2], t[at + 3]]) as f64
+                        };
+                        vertices.push(Point3::new(c(0), c(1), c(2)));
+                    }
+                }
+                return Self::from_soup(vertices);
+            }
+        }
+        let text = std::str::from_utf8(bytes).map_err(|_| {
+            "neither binary STL (size does not match its triangle count) nor ASCII".to_string()
+        })?;
+        for (n, line) in text.lines().enumerate() {
+            let mut it = line.split_whitespace();
+            if it.next() == Some("vertex") {
+                let c: Vec<f64> = it
+                    .take(3)
+                    .map(|s| s.parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| format!("line {}: bad vertex", n + 1))?;
+                if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
+                    return Err(format!("line {}: a vertex needs 3 finite numbers", n + 1));
+                }
+                vertices.push(Point3::new(c[0], c[1], c[2]));
+            }
+        }
+        Self::from_soup(vertices)
+    }
+
+    /// Triangles as consecutive vertex triples.
+    fn from_soup(vertices: Vec<Point3<f64>>) -> Result<Self, String> {
+        if vertices.len() < 3 || vertices.len() % 3 != 0 {
+            return Err(format!(
+                "{} vertices do not make whole triangles",
+                vertices.len()
+            ));
+        }
+        let triangles = (0..vertices.len() as u32 / 3)
+            .map(|k| [3 * k, 3 * k + 1, 3 * k + 2])
+            .collect();
+        Ok(Self::new(vertices, triangles))
+    }
+
+    /// A solid of revolution about z from a `(z, r)` profile (bottom to top),
+    /// closed by discs at both ends, with `segments` around.
+    pub fn revolved(profile: &[(f64, f64)], segments: usize) -> Self {
+        let seg = segments.max(3);
+        let mut vertices = Vec::new();
+        for &(z, r) in profile {
+            for k in 0..seg {
+                let a = std::f64::consts::TAU * k as f64 / seg as f64;
+                vertices.push(Point3::new(r * a.cos(), r * a.sin(), z));
+            }
+        }
+        let ring = |i: usize, k: usize| (i * seg + k % seg) as u32;
+        let mut triangles = Vec::new();
+        for i in 0..profile.len().saturating_sub(1) {
+            for k in 0..seg {
+                triangles.push([ring(i, k), ring(i, k + 1), ring(i + 1, k + 1)]);
+                triangles.push([ring(i, k), ring(i + 1, k + 1), ring(i + 1, k)]);
+            }
+        }
+        for (i, z) in [
+            (0, profile.first().map_or(0.0, |p| p.0)),
+            (profile.len() - 1, profile.last().map_or(0.0, |p| p.0)),
+        ] {
+            let c = vertices.len() as u32;
+            vertices.push(Point3::new(0.0, 0.0, z));
+            for k in 0..seg {
+                triangles.push([c, ring(i, k), ring(i, k + 1)]);
+            }
+        }
+        Self::new(vertices, triangles)
+    }
+
+    /// An axis-aligned box centred at `centre` with half extents `half`.
+    pub fn cuboid(centre: Point3<f64>, half: Vector3<f64>) -> Self {
+        let v: Vec<Point3<f64>> = (0..8)
+            .map(|i| {
+                centre
+                    + Vector3::new(
+                        if i & 1 == 0 { -half.x } else { half.x },
+                        if i & 2 == 0 { -half.y } else { half.y },
+                        if i & 4 == 0 { -half.z } else { half.z },
+                    )
+            })
+            .collect();
+        let quads = [
+            [0, 1, 3, 2],
+            [4, 6, 7, 5],
+            [0, 4, 5, 1],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+            [1, 5, 7, 3],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        Self::new(v, triangles)
+    }
+
+    /// Both meshes in one.
+    pub fn merged(&self, other: &Self) -> Self {
+        let off = self.vertices.len() as u32;
+        let mut vertices = self.vertices.clone();
+        vertices.extend_from_slice(&other.vertices);
+        let mut triangles = self.triangles.clone();
+        triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+        Self::new(vertices, triangles)
+    }
+
     /// Reads `v` and `f` lines of an OBJ file.
     pub fn from_obj(path: &Path) -> Result<Self, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -271,5 +400,34 @@ mod tests {
             .cast(&Point3::new(-1.0, 2.0, 0.5), &Vector3::x())
             .is_none());
         assert!(Mesh::parse_obj("v 0 0 0\nf 1 2 3\n").is_err());
+    }
+
+    #[test]
+    fn stl_binary_and_ascii_read_the_same_triangle() {
+        let mut bin = vec![0u8; 80];
+        bin.extend_from_slice(&1u32.to_le_bytes());
+        bin.extend_from_slice(&[0u8; 12]);
+        for v in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] {
+            for c in v {
+                bin.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        bin.extend_from_slice(&[0u8; 2]);
+        let a = Mesh::parse_stl(&bin).unwrap();
+        let ascii = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n";
+        let b = Mesh::parse_stl(ascii.as_bytes()).unwrap();
+        assert_eq!(a.vertices, b.vertices);
+        assert!(
+            Mesh::parse_stl(&bin[..bin.len() - 1]).is_err(),
+            "truncated binary STL is refused"
+        );
+    }
+
+    #[test]
+    fn a_revolved_mesh_matches_its_radius() {
+        let m = Mesh::revolved(&[(0.0, 0.05), (0.2, 0.05)], 64);
+        let (t, n) = m.cast(&Point3::new(-1.0, 0.0, 0.1), &Vector3::x()).unwrap();
+        assert!((t - 0.95).abs() < 1e-3, "{t}");
+        assert!(n.x.abs() > 0.99);
     }
 }

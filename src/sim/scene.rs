@@ -120,6 +120,38 @@ impl Shape {
         })
     }
 
+    /// The shape as a triangle mesh in its own frame (z up, base at z = 0).
+    pub fn to_mesh(&self) -> Mesh {
+        match self {
+            Self::Cylinder { radius, height } => {
+                Mesh::revolved(&[(0.0, *radius), (*height, *radius)], 64)
+            }
+            Self::Box { x, y, z } => Mesh::cuboid(
+                Point3::new(0.0, 0.0, z / 2.0),
+                Vector3::new(x / 2.0, y / 2.0, z / 2.0),
+            ),
+            Self::Profile(p) => Mesh::revolved(p, 64),
+            Self::Cup { profile, handle } => {
+                let r_mid = profile.iter().map(|q| q.1).fold(0.0, f64::max);
+                let h = self.height();
+                let body = Mesh::revolved(profile, 64);
+                body.merged(&Mesh::cuboid(
+                    Point3::new(r_mid + handle.x / 2.0 - 0.004, 0.0, h * 0.55),
+                    handle / 2.0,
+                ))
+            }
+            Self::Mesh(m) => (**m).clone(),
+        }
+    }
+
+    /// The same object lying on its side: turned 90° about x, as a mesh.
+    pub fn lying(&self) -> Self {
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        Self::Mesh(std::sync::Arc::new(
+            self.to_mesh().mapped(|p| Point3::from(turn * p.coords)),
+        ))
+    }
+
     /// Names accepted by [`Shape::builtin`].
     pub const BUILTIN: [&'static str; 7] = ["bottle", "cup", "box", "can", "spray", "beer", "mayo"];
 
