@@ -109,7 +109,7 @@ struct CallArgs {
 struct PlanArgs {
     /// Cloud file (.pcd or .ply). Omit with --synthetic.
     cloud: Option<PathBuf>,
-    /// A built-in scene instead of a file: bottle, cup, box, can, spray.
+    /// A built-in scene instead of a file: bottle, cup, box, can, spray, beer, mayo, or an OBJ/STL mesh path.
     #[arg(long, value_name = "OBJECT")]
     synthetic: Option<String>,
     /// Synthetic scene: the object's yaw on the table [deg].
@@ -247,12 +247,7 @@ fn run_plan(args: PlanArgs) -> Result<(), String> {
             return Err("--world-from-sensor does not apply to --synthetic: the scene places its own camera".into());
         }
         (None, Some(name)) => {
-            let shape = Shape::builtin(name).ok_or_else(|| {
-                format!(
-                    "--synthetic {name:?}: not one of {}",
-                    Shape::BUILTIN.join(", ")
-                )
-            })?;
+            let shape = Shape::load(name).map_err(|e| format!("--synthetic: {e}"))?;
             let view = sim::tabletop_view(
                 shape,
                 args.yaw_deg.to_radians(),
@@ -539,12 +534,7 @@ fn run_call(args: CallArgs) -> Result<(), String> {
     let (cloud, true_pose) = match (&args.cloud, &args.synthetic) {
         (Some(p), None) => (read_cloud(p).map_err(|e| e.to_string())?, None),
         (None, Some(name)) => {
-            let shape = Shape::builtin(name).ok_or_else(|| {
-                format!(
-                    "--synthetic {name:?}: not one of {}",
-                    Shape::BUILTIN.join(", ")
-                )
-            })?;
+            let shape = Shape::load(name).map_err(|e| format!("--synthetic: {e}"))?;
             let v = sim::tabletop_view(shape, 0.0, 0.7, 30f64.to_radians(), 0.0, &Camera::kinect());
             (v.cloud, Some(v.world_from_sensor))
         }
