@@ -114,7 +114,7 @@ impl Shape {
         }
         Self::builtin(name).ok_or_else(|| {
             format!(
-                "{name:?} is not one of {} nor an .obj path",
+                "{name:?} is not one of {} nor an .obj or .stl path",
                 Self::BUILTIN.join(", ")
             )
         })
