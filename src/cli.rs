@@ -25,6 +25,19 @@ struct Cli {
 enum Command {
     /// Plan a grasp on one cloud (a PCD/PLY file, or a built-in synthetic scene).
     Plan(PlanArgs),
+    /// The whole loop with nothing but this binary: an in-process server, a
+    /// simulated UR5 with a wrist camera, next views, the judge, pictures.
+    Demo {
+        /// Seed of the scene (printed, so a run can be replayed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Built-in object (bottle, cup, box, can, spray, beer, mayo) or a mesh path.
+        #[arg(long)]
+        object: Option<String>,
+        /// Folder for demo_scene.svg and demo_plan.svg.
+        #[arg(long, default_value = ".")]
+        out: PathBuf,
+    },
     /// Serve gRPC and HTTP/JSON on one port until SIGTERM or Ctrl-C.
     Serve {
         /// Service configuration (TOML); then GRASPD_* environment variables; then flags.
@@ -151,6 +164,14 @@ pub fn main() -> ExitCode {
             workers,
         } => run_serve(config.as_deref(), listen, workers),
         Command::Call(args) => run_call(args),
+        Command::Demo { seed, object, out } => {
+            let seed = seed.unwrap_or_else(|| {
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(1, |d| d.as_secs() % 100_000)
+            });
+            crate::demo::run(seed, object.as_deref(), &out)
+        }
         Command::SimBench {
             objects,
             poses,

@@ -5,6 +5,7 @@
 //! - [`sim`]: synthetic tabletop scenes seen by a depth camera.
 pub mod cli;
 pub mod cloud;
+pub mod demo;
 pub mod planner;
 pub mod robot;
 pub mod service;

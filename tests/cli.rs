@@ -189,3 +189,28 @@ fn serve_exits_cleanly_on_sigterm() {
     let rest: Vec<String> = rx.iter().collect();
     assert!(rest.iter().any(|l| l.contains("stopped")), "{rest:?}");
 }
+
+/// `graspd demo` runs the whole loop through an in-process server, prints the
+/// grasp in the base frame with the judge's verdict, and writes its pictures.
+#[test]
+fn demo_runs_the_loop_and_writes_pictures() {
+    let out = std::env::temp_dir().join(format!("graspd-demo-{}", std::process::id()));
+    let (ok, text, err) = graspd(&[
+        "demo",
+        "--seed",
+        "3",
+        "--object",
+        "bottle",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(text.contains("seed 3"), "the seed is printed: {text}");
+    assert!(text.contains("view 1: sensor at"), "{text}");
+    assert!(text.contains("grasp after 1 view(s), base frame"), "{text}");
+    assert!(text.contains("judge: holds"), "{text}");
+    for f in ["demo_scene.svg", "demo_plan.svg"] {
+        let svg = std::fs::read_to_string(out.join(f)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"), "{f}");
+    }
+}
