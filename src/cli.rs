@@ -38,6 +38,38 @@ enum Command {
         #[arg(long, default_value = ".")]
         out: PathBuf,
     },
+    /// Load a running graspd as R robots would: open loop at a fixed rate
+    /// (latency from each request's intended send time) or closed loop.
+    Load {
+        #[arg(long, default_value = "127.0.0.1:50051")]
+        addr: String,
+        /// Robot ids, comma-separated (each a simulated robot with its own scene).
+        #[arg(long, value_delimiter = ',', default_value = "ur5")]
+        robots: Vec<String>,
+        /// Or this many robots named ur5-0, ur5-1, … (with `--in-process`).
+        #[arg(long)]
+        robot_count: Option<usize>,
+        #[arg(long, value_enum, default_value = "depth")]
+        encoding: crate::service::client::Encoding,
+        #[arg(long, default_value = "zstd")]
+        codec: String,
+        #[arg(long)]
+        http: bool,
+        /// Open loop: total requests per second. Without it: closed loop.
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Closed loop: concurrent callers.
+        #[arg(long, default_value_t = 4)]
+        concurrency: usize,
+        /// Seconds to run.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Start a graspd in this process (default config, one UR5 profile per robot id).
+        #[arg(long)]
+        in_process: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Serve gRPC and HTTP/JSON on one port until SIGTERM or Ctrl-C.
     Serve {
         /// Service configuration (TOML); then GRASPD_* environment variables; then flags.
@@ -164,6 +196,31 @@ pub fn main() -> ExitCode {
             workers,
         } => run_serve(config.as_deref(), listen, workers),
         Command::Call(args) => run_call(args),
+        Command::Load {
+            addr,
+            robots,
+            robot_count,
+            encoding,
+            codec,
+            http,
+            rate,
+            concurrency,
+            duration,
+            in_process,
+            json,
+        } => run_load(
+            addr,
+            robots,
+            robot_count,
+            encoding,
+            &codec,
+            http,
+            rate,
+            concurrency,
+            duration,
+            in_process,
+            json,
+        ),
         Command::Demo { seed, object, out } => {
             let seed = seed.unwrap_or_else(|| {
                 std::time::SystemTime::now()
@@ -640,4 +697,85 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         println!("{resp:#?}");
         Ok(())
     })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_load(
+    addr: String,
+    robots: Vec<String>,
+    robot_count: Option<usize>,
+    encoding: crate::service::client::Encoding,
+    codec: &str,
+    http: bool,
+    rate: Option<f64>,
+    concurrency: usize,
+    duration: f64,
+    in_process: bool,
+    json: bool,
+) -> Result<(), String> {
+    let robots = match robot_count {
+        Some(n) => (0..n).map(|k| format!("ur5-{k}")).collect(),
+        None => robots,
+    };
+    if !(duration.is_finite() && duration > 0.0 && duration <= 3600.0) {
+        return Err("--duration: between 0 and 3600 s".into());
+    }
+    // An in-process server gets one built-in UR5 profile per robot id.
+    let mut server = None;
+    let addr = if in_process {
+        let rt = runtime()?;
+        let listener = rt
+            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+            .map_err(|e| e.to_string())?;
+        let local = listener.local_addr().map_err(|e| e.to_string())?;
+        let mut config = crate::service::ServiceConfig::default();
+        config.robots = robots
+            .iter()
+            .map(|id| crate::service::config::RobotConfig {
+                id: id.clone(),
+                urdf: Some("builtin:ur5".into()),
+                base_link: "base".into(),
+                flange_link: "tool0".into(),
+                flange_from_sensor: Some(crate::service::config::PoseConfig {
+                    position: [0.0, 0.0, 0.1],
+                    orientation: [0.0, 0.0, 0.0, 1.0],
+                }),
+                camera_link: None,
+                planner: PlannerConfig::default(),
+            })
+            .collect();
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let handle = rt.spawn(crate::service::run(listener, config, async move {
+            let _ = rx.await;
+        }));
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        server = Some((rt, tx, handle));
+        local.to_string()
+    } else {
+        addr
+    };
+    let spec = crate::load::LoadSpec {
+        addr,
+        robots,
+        encoding,
+        codec: parse_codec(codec)?,
+        http,
+        rate,
+        concurrency,
+        duration: std::time::Duration::from_secs_f64(duration),
+    };
+    let report = crate::load::run(&spec)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
+        );
+    } else {
+        print!("{}", report.text());
+    }
+    if let Some((rt, tx, handle)) = server {
+        let _ = tx.send(());
+        let _ = rt.block_on(handle);
+    }
+    Ok(())
 }

@@ -6,6 +6,7 @@
 pub mod cli;
 pub mod cloud;
 pub mod demo;
+pub mod load;
 pub mod planner;
 pub mod robot;
 pub mod service;

@@ -214,3 +214,31 @@ fn demo_runs_the_loop_and_writes_pictures() {
         assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"), "{f}");
     }
 }
+
+/// `graspd load` drives an in-process server open-loop and reports latency
+/// percentiles from intended send times.
+#[test]
+fn load_generator_reports_percentiles() {
+    let (ok, text, err) = graspd(&[
+        "load",
+        "--in-process",
+        "--robot-count",
+        "2",
+        "--rate",
+        "40",
+        "--duration",
+        "1",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["robots"], 2);
+    assert!(v["requests"].as_u64().unwrap() >= 35, "{v}");
+    assert!(v["ok"].as_u64().unwrap() >= 30, "{v}");
+    let (p50, p99, max) = (
+        v["p50_ms"].as_f64().unwrap(),
+        v["p99_ms"].as_f64().unwrap(),
+        v["max_ms"].as_f64().unwrap(),
+    );
+    assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{v}");
+}

@@ -1,0 +1,277 @@
+//! `graspd load`: load against a graspd server as a fleet of robots sees it.
+//!
+//! R simulated robots, each with its own robot id and its own pre-rendered
+//! scene (encoded once, so the generator is not the bottleneck). Open loop:
+//! requests leave at a fixed total rate and each latency is measured from its
+//! *intended* send time, so a stalled server cannot hide its queueing
+//! (coordinated omission). Closed loop: C callers, each sending its next
+//! request when the last is answered. Latencies go into an HDR histogram.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+use crate::cloud::wire::Codec;
+use crate::service::client::{self, Encoding};
+use crate::service::proto::{self, grasp_planner_client::GraspPlannerClient};
+use crate::sim::{tabletop_view, Camera, Shape};
+
+/// How to load the server.
+#[derive(Debug, Clone)]
+pub struct LoadSpec {
+    pub addr: String,
+    /// Robot ids to use, one simulated robot each.
+    pub robots: Vec<String>,
+    pub encoding: Encoding,
+    pub codec: Codec,
+    pub http: bool,
+    /// `Some(rate)`: open loop at this many requests per second in total;
+    /// `None`: closed loop with `concurrency` callers.
+    pub rate: Option<f64>,
+    pub concurrency: usize,
+    pub duration: Duration,
+}
+
+/// What the run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoadReport {
+    pub mode: String,
+    pub robots: usize,
+    pub encoding: String,
+    pub transport: String,
+    pub requests: u64,
+    pub ok: u64,
+    /// Errors by gRPC code or HTTP status.
+    pub errors: BTreeMap<String, u64>,
+    pub duration_s: f64,
+    pub achieved_rate_per_s: f64,
+    pub p50_ms: f64,
+    pub p90_ms: f64,
+    pub p99_ms: f64,
+    pub p999_ms: f64,
+    pub max_ms: f64,
+    /// Cloud bytes per request on the wire.
+    pub body_bytes: usize,
+}
+
+struct Tally {
+    hist: Histogram<u64>,
+    ok: u64,
+    errors: BTreeMap<String, u64>,
+}
+
+enum Wire {
+    Grpc(proto::PlanRequest),
+    Http(Vec<u8>),
+}
+
+/// Runs the load; blocks until done.
+pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
+    if spec.robots.is_empty() {
+        return Err("--robots: at least one".into());
+    }
+    // One scene per robot, rendered and encoded before the clock starts.
+    let shapes = Shape::BUILTIN;
+    let mut bodies = Vec::new();
+    let mut body_bytes = 0;
+    for (k, robot) in spec.robots.iter().enumerate() {
+        let shape = Shape::builtin(shapes[k % shapes.len()]).expect("built-in");
+        let v = tabletop_view(
+            shape,
+            0.3 * k as f64,
+            0.7,
+            0.5,
+            0.2 * k as f64,
+            &Camera::kinect(),
+        );
+        let req = client::plan_request(
+            robot,
+            &v.cloud,
+            spec.encoding,
+            spec.codec,
+            None,
+            Some(&v.world_from_sensor),
+            &format!("load-{robot}"),
+        )?;
+        body_bytes = client::body_bytes(&req);
+        bodies.push(if spec.http {
+            Wire::Http(
+                serde_json::to_vec(&client::plan_request_json(&req)).map_err(|e| e.to_string())?,
+            )
+        } else {
+            Wire::Grpc(req)
+        });
+    }
+    let bodies = Arc::new(bodies);
+    let tally = Arc::new(Mutex::new(Tally {
+        hist: Histogram::new_with_bounds(1, 60_000_000, 3).map_err(|e| e.to_string())?,
+        ok: 0,
+        errors: BTreeMap::new(),
+    }));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| e.to_string())?;
+    let addr = spec.addr.clone();
+    let clients: Vec<GraspPlannerClient<tonic::transport::Channel>> = if spec.http {
+        Vec::new()
+    } else {
+        rt.block_on(async {
+            let mut v = Vec::new();
+            for _ in &spec.robots {
+                let ch = tonic::transport::Endpoint::from_shared(format!("http://{addr}"))
+                    .map_err(|e| e.to_string())?
+                    .tcp_nodelay(true)
+                    .connect()
+                    .await
+                    .map_err(|e| format!("{addr}: {e}"))?;
+                v.push(
+                    GraspPlannerClient::new(ch)
+                        .max_encoding_message_size(64 << 20)
+                        .max_decoding_message_size(64 << 20),
+                );
+            }
+            Ok::<_, String>(v)
+        })?
+    };
+    let send = {
+        let bodies = Arc::clone(&bodies);
+        let addr = addr.clone();
+        move |k: usize, mut grpc: Option<GraspPlannerClient<tonic::transport::Channel>>| {
+            let bodies = Arc::clone(&bodies);
+            let addr = addr.clone();
+            async move {
+                match (&bodies[k], grpc.as_mut()) {
+                    (Wire::Grpc(req), Some(c)) => match c.plan(req.clone()).await {
+                        Ok(_) => Ok(()),
+                        Err(s) => Err(format!("{:?}", s.code())),
+                    },
+                    (Wire::Http(body), _) => {
+                        let body = body.clone();
+                        let r = tokio::task::spawn_blocking(move || {
+                            client::http_request(
+                                &addr,
+                                "POST",
+                                "/v1/plan",
+                                &[("content-type", "application/json")],
+                                &body,
+                            )
+                        })
+                        .await
+                        .map_err(|e| e.to_string())?;
+                        match r {
+                            Ok((200, _, _)) => Ok(()),
+                            Ok((status, _, _)) => Err(format!("HTTP {status}")),
+                            Err(e) => Err(format!("io: {e}")),
+                        }
+                    }
+                    _ => Err("no client".into()),
+                }
+            }
+        }
+    };
+    let record = |tally: &Arc<Mutex<Tally>>, r: Result<(), String>, latency: Duration| {
+        let mut t = tally.lock().unwrap_or_else(|e| e.into_inner());
+        match r {
+            Ok(()) => {
+                t.ok += 1;
+                let _ = t.hist.record((latency.as_micros() as u64).max(1));
+            }
+            Err(code) => *t.errors.entry(code).or_insert(0) += 1,
+        }
+    };
+    let started = Instant::now();
+    let requests = rt.block_on(async {
+        let mut tasks = Vec::new();
+        let mut n: u64 = 0;
+        match spec.rate {
+            Some(rate) => {
+                let period = Duration::from_secs_f64(1.0 / rate.max(1e-3));
+                loop {
+                    let intended = started + period.mul_f64(n as f64);
+                    if intended.duration_since(started) >= spec.duration {
+                        break;
+                    }
+                    tokio::time::sleep_until(intended.into()).await;
+                    let k = n as usize % spec.robots.len();
+                    let fut = send(k, clients.get(k).cloned());
+                    let tally = Arc::clone(&tally);
+                    tasks.push(tokio::spawn(async move {
+                        let r = fut.await;
+                        // From the intended send time: queueing in the generator counts too.
+                        record(&tally, r, intended.elapsed());
+                    }));
+                    n += 1;
+                }
+            }
+            None => {
+                let sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
+                for c in 0..spec.concurrency.max(1) {
+                    let k = c % spec.robots.len();
+                    let grpc = clients.get(k).cloned();
+                    let send = send.clone();
+                    let tally = Arc::clone(&tally);
+                    let sent = Arc::clone(&sent);
+                    let end = started + spec.duration;
+                    tasks.push(tokio::spawn(async move {
+                        while Instant::now() < end {
+                            let t = Instant::now();
+                            let r = send(k, grpc.clone()).await;
+                            record(&tally, r, t.elapsed());
+                            sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        }
+                    }));
+                }
+                for t in tasks.drain(..) {
+                    let _ = t.await;
+                }
+                n = sent.load(std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+        for t in tasks {
+            let _ = t.await;
+        }
+        n
+    });
+    let elapsed = started.elapsed().as_secs_f64();
+    let t = tally.lock().unwrap_or_else(|e| e.into_inner());
+    let q = |p: f64| t.hist.value_at_quantile(p) as f64 / 1e3;
+    Ok(LoadReport {
+        mode: match spec.rate {
+            Some(r) => format!("open loop at {r} req/s"),
+            None => format!("closed loop, {} callers", spec.concurrency.max(1)),
+        },
+        robots: spec.robots.len(),
+        encoding: format!("{:?} + {:?}", spec.encoding, spec.codec),
+        transport: if spec.http {
+            "HTTP/JSON".into()
+        } else {
+            "gRPC".into()
+        },
+        requests,
+        ok: t.ok,
+        errors: t.errors.clone(),
+        duration_s: elapsed,
+        achieved_rate_per_s: t.ok as f64 / elapsed,
+        p50_ms: q(0.5),
+        p90_ms: q(0.9),
+        p99_ms: q(0.99),
+        p999_ms: q(0.999),
+        max_ms: t.hist.max() as f64 / 1e3,
+        body_bytes,
+    })
+}
+
+impl LoadReport {
+    pub fn text(&self) -> String {
+        format!(
+            "{} · {} robot(s) · {} over {} · {} B/request\n{} requests, {} ok, errors {:?}, {:.1} s, {:.1} answers/s\nlatency ms: p50 {:.2}  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}\n",
+            self.mode, self.robots, self.encoding, self.transport, self.body_bytes, self.requests, self.ok, self.errors, self.duration_s, self.achieved_rate_per_s,
+            self.p50_ms, self.p90_ms, self.p99_ms, self.p999_ms, self.max_ms
+        )
+    }
+}
