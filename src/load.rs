@@ -64,7 +64,7 @@ struct Tally {
 }
 
 enum Wire {
-    Grpc(proto::PlanRequest),
+    Grpc(Box<proto::PlanRequest>),
     Http(Vec<u8>),
 }
 
@@ -102,7 +102,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
                 serde_json::to_vec(&client::plan_request_json(&req)).map_err(|e| e.to_string())?,
             )
         } else {
-            Wire::Grpc(req)
+            Wire::Grpc(Box::new(req))
         });
     }
     let bodies = Arc::new(bodies);
@@ -146,7 +146,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
             let addr = addr.clone();
             async move {
                 match (&bodies[k], grpc.as_mut()) {
-                    (Wire::Grpc(req), Some(c)) => match c.plan(req.clone()).await {
+                    (Wire::Grpc(req), Some(c)) => match c.plan((**req).clone()).await {
                         Ok(_) => Ok(()),
                         Err(s) => Err(format!("{:?}", s.code())),
                     },
