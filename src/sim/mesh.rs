@@ -28,6 +28,19 @@ struct Node {
 
 const LEAF: usize = 4;
 
+/// Three finite coordinates from the rest of text line `n` (0-based).
+fn parse_vertex<'a>(it: impl Iterator<Item = &'a str>, n: usize) -> Result<Point3<f64>, String> {
+    let c: Vec<f64> = it
+        .take(3)
+        .map(|s| s.parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("line {}: bad vertex", n + 1))?;
+    if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
+        return Err(format!("line {}: a vertex needs 3 finite numbers", n + 1));
+    }
+    Ok(Point3::new(c[0], c[1], c[2]))
+}
+
 impl Mesh {
     /// Reads a binary or ASCII STL file.
     pub fn from_stl(path: &Path) -> Result<Self, String> {
@@ -61,15 +74,7 @@ impl Mesh {
         for (n, line) in text.lines().enumerate() {
             let mut it = line.split_whitespace();
             if it.next() == Some("vertex") {
-                let c: Vec<f64> = it
-                    .take(3)
-                    .map(|s| s.parse::<f64>())
-                    .collect::<Result<_, _>>()
-                    .map_err(|_| format!("line {}: bad vertex", n + 1))?;
-                if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
-                    return Err(format!("line {}: a vertex needs 3 finite numbers", n + 1));
-                }
-                vertices.push(Point3::new(c[0], c[1], c[2]));
+                vertices.push(parse_vertex(it, n)?);
             }
         }
         Self::from_soup(vertices)
@@ -170,17 +175,7 @@ impl Mesh {
         for (n, line) in text.lines().enumerate() {
             let mut it = line.split_whitespace();
             match it.next() {
-                Some("v") => {
-                    let c: Vec<f64> = it
-                        .take(3)
-                        .map(|s| s.parse::<f64>())
-                        .collect::<Result<_, _>>()
-                        .map_err(|_| format!("line {}: bad vertex", n + 1))?;
-                    if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
-                        return Err(format!("line {}: a vertex needs 3 finite numbers", n + 1));
-                    }
-                    vertices.push(Point3::new(c[0], c[1], c[2]));
-                }
+                Some("v") => vertices.push(parse_vertex(it, n)?),
                 Some("f") => {
                     let idx: Vec<u32> = it
                         .map(|s| {
