@@ -19,7 +19,6 @@ use crate::robot::RobotProfile;
 use crate::service::client::{self, Encoding};
 use crate::service::{self, proto, ServiceConfig};
 use crate::sim::episode::{self, reachable_first_view, Answer};
-use crate::sim::geom_rng;
 use crate::sim::{Camera, Scene, Shape};
 
 fn p3(v: &[f64; 3]) -> String {
@@ -29,7 +28,7 @@ fn p3(v: &[f64; 3]) -> String {
 /// Runs the demo; `out` receives `demo_scene.svg` and `demo_plan.svg`.
 pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
     let started = Instant::now();
-    let mut rng = geom_rng(seed);
+    let mut rng = crate::planner::geom::SplitMix64::new(seed);
     let name = match object {
         Some(o) => o.to_string(),
         None => Shape::BUILTIN[rng.below(Shape::BUILTIN.len())].to_string(),
@@ -98,54 +97,40 @@ pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
         .unwrap_or_default();
     let mut views: Vec<(PointCloud, Isometry3<f64>)> = Vec::new();
     let mut step = 0;
-    let mut remote = |cloud: &PointCloud, pose: &Isometry3<f64>| -> Result<Answer, String> {
-        step += 1;
-        // The robot sends its joints; here the loop knows the pose, and the
-        // server recomputes it from the joints by FK.
-        let q = robot.chain.as_ref().and_then(|c| {
-            let flange = pose * robot.flange_from_sensor.inverse();
-            c.inverse(&flange, &q0, &Default::default()).ok()
-        });
-        let req = match &q {
-            Some(q) => client::plan_request(
+    let mut remote =
+        |cloud: &PointCloud, pose: &Isometry3<f64>, joints: &[f64]| -> Result<Answer, String> {
+            step += 1;
+            // As a robot PC does: the joints go to the server, which finds the
+            // sensor pose by FK through the robot's profile.
+            let req = client::plan_request(
                 "ur5",
                 cloud,
                 Encoding::Depth,
                 Codec::Zstd,
-                Some((&robot_names, q)),
+                Some((&robot_names, joints)),
                 None,
                 &format!("demo-view-{step}"),
-            )?,
-            None => client::plan_request(
-                "ur5",
-                cloud,
-                Encoding::Depth,
-                Codec::Zstd,
-                None,
-                Some(pose),
-                &format!("demo-view-{step}"),
-            )?,
+            )?;
+            let bytes = client::body_bytes(&req);
+            let t = Instant::now();
+            let resp = rt
+                .block_on(grpc.plan(req))
+                .map_err(|s| format!("{:?}: {}", s.code(), s.message()))?
+                .into_inner();
+            let rtt = t.elapsed().as_secs_f64() * 1e3;
+            let sensor = Pose::from(pose);
+            println!(
+                "view {step}: sensor at {} m (base frame), {bytes} bytes of 16-bit depth + zstd",
+                p3(&sensor.position)
+            );
+            let timings = resp.timings.unwrap_or_default();
+            println!(
+                "  answer in {rtt:.1} ms (server: queue {:.2}, decode {:.2}, plan {:.2} ms): {}",
+                timings.queue_ms, timings.decode_ms, timings.plan_ms, resp.reason
+            );
+            views.push((cloud.clone(), *pose));
+            client::answer_from_response(&resp)
         };
-        let bytes = client::body_bytes(&req);
-        let t = Instant::now();
-        let resp = rt
-            .block_on(grpc.plan(req))
-            .map_err(|s| format!("{:?}: {}", s.code(), s.message()))?
-            .into_inner();
-        let rtt = t.elapsed().as_secs_f64() * 1e3;
-        let sensor = Pose::from(pose);
-        println!(
-            "view {step}: sensor at {} m (base frame), {bytes} bytes of 16-bit depth + zstd",
-            p3(&sensor.position)
-        );
-        let timings = resp.timings.unwrap_or_default();
-        println!(
-            "  answer in {rtt:.1} ms (server: queue {:.2}, decode {:.2}, plan {:.2} ms): {}",
-            timings.queue_ms, timings.decode_ms, timings.plan_ms, resp.reason
-        );
-        views.push((cloud.clone(), *pose));
-        client::answer_from_response(&resp)
-    };
     let ep = episode::run(&scene, &robot, &camera, &q0, 3, &mut remote)?;
     let _ = stop.send(());
     rt.block_on(server).map_err(|e| e.to_string())??;

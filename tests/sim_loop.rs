@@ -28,7 +28,7 @@ fn the_paper_fig10_box_is_grasped_within_two_views_and_holds() {
     for turn in [10.0, 25.0] {
         let (scene, target) = fig10_box(turn);
         let (_, q0) = reachable_first_view(&robot, &target).unwrap();
-        let mut plan = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>| {
+        let mut plan = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>, _q: &[f64]| {
             Ok(Answer::from(planner::plan(c, p, &robot.planner)))
         };
         let ep = episode::run(&scene, &robot, &camera, &q0, 2, &mut plan).unwrap();
@@ -50,7 +50,7 @@ fn the_loop_runs_the_same_through_the_service() {
     let camera = Camera::xtion();
     let (scene, target) = fig10_box(25.0);
     let (_, q0) = reachable_first_view(&robot, &target).unwrap();
-    let mut local = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>| {
+    let mut local = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>, _q: &[f64]| {
         Ok(Answer::from(planner::plan(c, p, &robot.planner)))
     };
     let here = episode::run(&scene, &robot, &camera, &q0, 2, &mut local).unwrap();
@@ -84,7 +84,7 @@ fn the_loop_runs_the_same_through_the_service() {
         })
         .unwrap()
         .max_encoding_message_size(64 << 20);
-    let mut remote = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>| {
+    let mut remote = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>, _q: &[f64]| {
         let req = client::plan_request(
             "ur5",
             c,

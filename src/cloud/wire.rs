@@ -53,6 +53,22 @@ fn bad(field: &str, problem: impl Into<String>) -> WireError {
     }
 }
 
+/// A body's bytes after decompression: the declared sizes are checked
+/// against the limits first, then the stream is decompressed to exactly
+/// `bytes`. `section` names the body (`point_cloud`, …) in errors.
+fn body<'a>(
+    section: &str,
+    points: u64,
+    bytes: u64,
+    data: &'a [u8],
+    codec: Codec,
+    limits: &Limits,
+) -> Result<std::borrow::Cow<'a, [u8]>, WireError> {
+    let field = format!("{section}.data");
+    let bytes = check_size(&field, points, bytes, limits)?;
+    decompress(data, codec, bytes, &field)
+}
+
 /// Checks a declared size against the limits before anything is allocated.
 fn check_size(field: &str, points: u64, bytes: u64, limits: &Limits) -> Result<usize, WireError> {
     if points > limits.max_points as u64 {
@@ -227,13 +243,14 @@ pub fn decode_point_cloud2(pc: &PointCloud2<'_>, limits: &Limits) -> Result<Poin
         ));
     }
     let n = pc.height as u64 * pc.width as u64;
-    let bytes = check_size(
-        &format!("{F}.data"),
+    let body = body(
+        F,
         n,
         pc.height as u64 * pc.row_step as u64,
+        pc.data,
+        pc.codec,
         limits,
     )?;
-    let body = decompress(pc.data, pc.codec, bytes, &format!("{F}.data"))?;
     let big = pc.is_bigendian;
     let step = pc.point_step as usize;
     let mut points = Vec::with_capacity(n as usize);
@@ -333,8 +350,7 @@ pub fn decode_quantized(q: &Quantized<'_>, limits: &Limits) -> Result<PointCloud
         return Err(bad(F, "empty cloud: height and width must be positive"));
     }
     let n = q.height as u64 * q.width as u64;
-    let bytes = check_size(&format!("{F}.data"), n, n * 6, limits)?;
-    let body = decompress(q.data, q.codec, bytes, &format!("{F}.data"))?;
+    let body = body(F, n, n * 6, q.data, q.codec, limits)?;
     // f32 arithmetic: 32767 units of at most 1 m stay exact to ~2 µm.
     let o = q.origin.map(|v| v as f32);
     let k = q.scale_m as f32;
@@ -436,13 +452,14 @@ pub fn decode_depth(d: &Depth<'_>, limits: &Limits) -> Result<PointCloud, WireEr
         ));
     }
     let n = d.width as u64 * d.height as u64;
-    let bytes = check_size(
-        &format!("{F}.data"),
+    let body = body(
+        F,
         n,
         d.height as u64 * d.step as u64,
+        d.data,
+        d.codec,
         limits,
     )?;
-    let body = decompress(d.data, d.codec, bytes, &format!("{F}.data"))?;
     // Per-column and per-row ray factors: two multiplications per pixel.
     let col: Vec<f32> = (0..d.width)
         .map(|u| ((u as f64 - cx) / fx) as f32)

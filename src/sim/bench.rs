@@ -97,7 +97,9 @@ pub fn run(
                     continue;
                 }
             };
-            let mut plan = |cloud: &crate::cloud::PointCloud, pose: &nalgebra::Isometry3<f64>| {
+            let mut plan = |cloud: &crate::cloud::PointCloud,
+                            pose: &nalgebra::Isometry3<f64>,
+                            _joints: &[f64]| {
                 Ok(planner::plan(cloud, pose, &robot.planner).into())
             };
             let ep = episode::run(&scene, &robot, &camera, &q0, max_views, &mut plan)?;

@@ -133,8 +133,10 @@ pub fn reach_along_ray(
     first
 }
 
-/// Plans on a cloud seen from a sensor pose: in-process, or through a server.
-pub type Planner<'a> = dyn FnMut(&PointCloud, &Isometry3<f64>) -> Result<Answer, String> + 'a;
+/// Plans on a cloud seen from a sensor pose, with the arm's joints at that
+/// view (what a robot sends): in-process, or through a server.
+pub type Planner<'a> =
+    dyn FnMut(&PointCloud, &Isometry3<f64>, &[f64]) -> Result<Answer, String> + 'a;
 
 /// Runs one episode from joints `q0`.
 pub fn run(
@@ -151,18 +153,27 @@ pub fn run(
         .ok_or("the robot has no kinematic chain")?;
     let mut q = q0.to_vec();
     let mut plan_ms = 0.0;
-    for view in 1..=max_views.max(1) {
+    let mut view = 0;
+    let stopped = |views, plan, plan_ms, why: String| Episode {
+        views,
+        plan,
+        judgement: None,
+        plan_ms,
+        stop: Some(why),
+    };
+    loop {
+        view += 1;
         let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
         let cloud = camera.render(scene, &world_from_sensor);
-        let plan = planner(&cloud, &world_from_sensor)?;
+        let plan = planner(&cloud, &world_from_sensor, &q)?;
         plan_ms += plan.plan_ms;
         let (next, range_m) = match &plan.outcome {
             Outcome::Grasp { grasp, .. } => {
-                let judgement = judge(scene, grasp, &robot.planner.gripper);
+                let judgement = Some(judge(scene, grasp, &robot.planner.gripper));
                 return Ok(Episode {
                     views: view,
                     plan,
-                    judgement: Some(judgement),
+                    judgement,
                     plan_ms,
                     stop: None,
                 });
@@ -176,39 +187,24 @@ pub fn run(
                 next_view.distance_m,
             ),
             Outcome::NoObject | Outcome::NoGrasp => {
-                let stop = Some(format!("{}: {}", plan.outcome.name(), plan.reason));
-                return Ok(Episode {
-                    views: view,
-                    plan,
-                    judgement: None,
-                    plan_ms,
-                    stop,
-                });
+                let why = format!("{}: {}", plan.outcome.name(), plan.reason);
+                return Ok(stopped(view, plan, plan_ms, why));
             }
         };
-        if view == max_views {
-            let stop = Some(format!("view limit {max_views} reached"));
-            return Ok(Episode {
-                views: view,
-                plan,
-                judgement: None,
-                plan_ms,
-                stop,
-            });
+        if view >= max_views.max(1) {
+            let why = format!("view limit {max_views} reached");
+            return Ok(stopped(view, plan, plan_ms, why));
         }
         match reach_along_ray(robot, &next, range_m, &q, robot.planner.sensor.min_range_m) {
             Ok(solution) => q = solution,
             Err(e) => {
-                let stop = Some(format!("next view unreachable: {e}"));
-                return Ok(Episode {
-                    views: view,
+                return Ok(stopped(
+                    view,
                     plan,
-                    judgement: None,
                     plan_ms,
-                    stop,
-                });
+                    format!("next view unreachable: {e}"),
+                ))
             }
         }
     }
-    unreachable!("the loop returns on its last view")
 }

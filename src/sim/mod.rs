@@ -55,8 +55,3 @@ pub fn tabletop_view(
         cloud,
     }
 }
-
-/// The seeded generator the simulator uses for scene randomness.
-pub fn geom_rng(seed: u64) -> crate::planner::geom::SplitMix64 {
-    crate::planner::geom::SplitMix64::new(seed)
-}
