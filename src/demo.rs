@@ -29,10 +29,10 @@ fn p3(v: &[f64; 3]) -> String {
 pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
     let started = Instant::now();
     let mut rng = crate::planner::geom::SplitMix64::new(seed);
-    let name = match object {
-        Some(o) => o.to_string(),
-        None => Shape::BUILTIN[rng.below(Shape::BUILTIN.len())].to_string(),
-    };
+    // Draw the object even when it is given, so that `--seed S --object O`
+    // replays the scene `--seed S` picked O for.
+    let drawn = Shape::BUILTIN[rng.below(Shape::BUILTIN.len())];
+    let name = object.unwrap_or(drawn).to_string();
     let shape = Shape::load(&name).map_err(|e| format!("--object: {e}"))?;
     let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
     let yaw = rng.unit() * std::f64::consts::TAU;
