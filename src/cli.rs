@@ -592,6 +592,10 @@ fn run_serve(
         let listener = tokio::net::TcpListener::bind(&config.listen)
             .await
             .map_err(|e| format!("listen {}: {e}", config.listen))?;
+        // On stdout, for scripts that listen on port 0 and need the port.
+        if let Ok(addr) = listener.local_addr() {
+            println!("graspd listening on {addr}");
+        }
         crate::service::run(listener, config, terminate()).await
     })
 }
