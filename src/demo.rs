@@ -1,10 +1,13 @@
 //! `graspd demo`: the whole loop on one machine, with nothing but this
 //! binary. A graspd server starts in-process on a free port; a simulated UR5
-//! with a wrist camera looks at a built-in object at a seeded random pose on
-//! the table; each view goes to the server over gRPC exactly as a robot PC
-//! would send it (16-bit depth + zstd: the smallest encoding that keeps 1 mm);
-//! next views are followed by IK; the final grasp is judged on the true
-//! geometry; pictures of the scene and of the planner's view are written.
+//! controller (RTDE and the secondary interface on 127.0.0.1) holds the arm;
+//! the reference client ([`crate::ur::client`]) reads the joints over RTDE,
+//! captures the wrist camera's view of a built-in object at a seeded random
+//! pose, sends it over gRPC exactly as a robot PC would (joints + 16-bit depth
+//! + zstd: the smallest encoding that keeps 1 mm), follows next views and
+//! executes the grasp as URScript on the simulated controller; the grasp is
+//! judged on the true geometry; pictures of the scene and of the planner's
+//! view are written.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -12,14 +15,12 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3};
 
-use crate::cloud::wire::Codec;
 use crate::cloud::PointCloud;
 use crate::planner::{self, Outcome, Pose};
-use crate::robot::RobotProfile;
-use crate::service::client::{self, Encoding};
-use crate::service::{self, proto, ServiceConfig};
-use crate::sim::episode::{self, reachable_first_view, Answer};
-use crate::sim::{Camera, Scene, Shape};
+use crate::service::ServiceConfig;
+use crate::sim::judge::judge;
+use crate::ur::client::{self, Log, Options};
+use crate::ur::{Graspd, SimWorld};
 
 fn p3(v: &[f64; 3]) -> String {
     format!("({:+.3}, {:+.3}, {:+.3})", v[0], v[1], v[2])
@@ -28,116 +29,56 @@ fn p3(v: &[f64; 3]) -> String {
 /// Runs the demo; `out` receives `demo_scene.svg` and `demo_plan.svg`.
 pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
     let started = Instant::now();
-    let mut rng = crate::planner::geom::SplitMix64::new(seed);
-    // Draw the object even when it is given, so that `--seed S --object O`
-    // replays the scene `--seed S` picked O for.
-    let drawn = Shape::BUILTIN[rng.below(Shape::BUILTIN.len())];
-    let name = object.unwrap_or(drawn).to_string();
-    let shape = Shape::load(&name).map_err(|e| format!("--object: {e}"))?;
-    let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
-    let yaw = rng.unit() * std::f64::consts::TAU;
-    let scene = Scene::tabletop_at(&shape, xy, yaw);
+    let world = SimWorld::seeded(seed, object)?;
+    let name = world.name.clone();
     println!("graspd demo — seed {seed} (replay: graspd demo --seed {seed} --object {name})");
     println!(
         "scene: {name} standing at ({:.3}, {:.3}) m in the UR5 base frame, yaw {:.0}°",
-        xy[0],
-        xy[1],
-        yaw.to_degrees()
+        world.xy[0],
+        world.xy[1],
+        world.yaw.to_degrees()
     );
-
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(|e| e.to_string())?;
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .map_err(|e| e.to_string())?;
-    let addr = listener.local_addr().map_err(|e| e.to_string())?;
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = rt.spawn(service::run(
-        listener,
-        ServiceConfig::default(),
-        async move {
-            let _ = stopped.await;
-        },
-    ));
-    println!("graspd serving on {addr} (gRPC + HTTP), built-in UR5 profile");
-    let mut grpc = rt
-        .block_on(async {
-            for _ in 0..200 {
-                if let Ok(c) = proto::grasp_planner_client::GraspPlannerClient::connect(format!(
-                    "http://{addr}"
-                ))
-                .await
-                {
-                    return Ok(c);
-                }
-                tokio::time::sleep(std::time::Duration::from_millis(10)).await;
-            }
-            Err(format!("the in-process server on {addr} did not come up"))
-        })?
-        .max_encoding_message_size(64 << 20);
-
-    let robot = RobotProfile::builtin_ur5();
-    let camera = Camera::xtion();
-    let target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
-    let (_, q0) = reachable_first_view(&robot, &target)?;
+    let mut graspd = Graspd::in_process(ServiceConfig::default())?;
     println!(
-        "arm: first view reached by IK, joints [rad] {:?}",
-        q0.iter()
-            .map(|q| (q * 1000.0).round() / 1000.0)
-            .collect::<Vec<_>>()
+        "graspd serving on {} (gRPC + HTTP), built-in UR5 profile; simulated UR controller: RTDE {}, secondary {}",
+        graspd.addr, world.controller.rtde_addr, world.controller.secondary_addr
     );
+    println!("reference client steps (time since start, [frame of the numbers]):");
+    let mut arm = world.arm()?;
+    let mut log = Log::new(true);
+    let mut capture = |_: &mut Log| world.capture();
+    let mut call = |req| graspd.plan(req);
+    let session = client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &Options {
+            max_views: 3,
+            ..Options::default()
+        },
+        &mut log,
+    )?;
+    drop(arm);
+    graspd.shutdown()?;
 
-    let robot_names: Vec<String> = robot
-        .chain
-        .as_ref()
-        .map(|c| c.joint_names().map(String::from).collect())
-        .unwrap_or_default();
-    let mut views: Vec<(PointCloud, Isometry3<f64>)> = Vec::new();
-    let mut step = 0;
-    let mut remote =
-        |cloud: &PointCloud, pose: &Isometry3<f64>, joints: &[f64]| -> Result<Answer, String> {
-            step += 1;
-            // As a robot PC does: the joints go to the server, which finds the
-            // sensor pose by FK through the robot's profile.
-            let req = client::plan_request(
-                "ur5",
-                cloud,
-                Encoding::Depth,
-                Codec::Zstd,
-                Some((&robot_names, joints)),
-                None,
-                &format!("demo-view-{step}"),
-            )?;
-            let bytes = client::body_bytes(&req);
-            let t = Instant::now();
-            let resp = rt
-                .block_on(grpc.plan(req))
-                .map_err(|s| format!("{:?}: {}", s.code(), s.message()))?
-                .into_inner();
-            let rtt = t.elapsed().as_secs_f64() * 1e3;
-            let sensor = Pose::from(pose);
-            println!(
-                "view {step}: sensor at {} m (base frame), {bytes} bytes of 16-bit depth + zstd",
-                p3(&sensor.position)
-            );
-            let timings = resp.timings.unwrap_or_default();
-            println!(
-                "  answer in {rtt:.1} ms (server: queue {:.2}, decode {:.2}, plan {:.2} ms): {}",
-                timings.queue_ms, timings.decode_ms, timings.plan_ms, resp.reason
-            );
-            views.push((cloud.clone(), *pose));
-            client::answer_from_response(&resp)
-        };
-    let ep = episode::run(&scene, &robot, &camera, &q0, 3, &mut remote)?;
-    let _ = stop.send(());
-    rt.block_on(server).map_err(|e| e.to_string())??;
-
-    match (&ep.plan.outcome, ep.judgement) {
-        (Outcome::Grasp { grasp, .. }, Some(j)) => {
-            println!("grasp after {} view(s), base frame:", ep.views);
+    for (k, v) in session.views.iter().enumerate() {
+        let sensor = Pose::from(&v.world_from_sensor);
+        println!(
+            "view {}: sensor at {} m (base frame), {} bytes of 16-bit depth + zstd, answered in {:.1} ms",
+            k + 1,
+            p3(&sensor.position),
+            v.bytes,
+            v.round_trip_ms
+        );
+    }
+    let grasp = match session.answer.as_ref().map(|a| &a.outcome) {
+        Some(Outcome::Grasp { grasp, .. }) => Some(grasp.clone()),
+        _ => None,
+    };
+    match &grasp {
+        Some(grasp) => {
+            println!("grasp after {} view(s), base frame:", session.views.len());
             println!(
                 "  TCP {} m, orientation (x, y, z, w) ({:+.4}, {:+.4}, {:+.4}, {:+.4})",
                 p3(&grasp.position),
@@ -153,32 +94,38 @@ pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
                 grasp.delta_rad,
                 grasp.z_diff_m * 1e3
             );
+            match &session.stop {
+                None => println!("  executed on the simulated controller: open, pre-grasp, approach, close, lift"),
+                Some(why) => println!("  not executed: {why}"),
+            }
+            let j = judge(&world.scene, grasp, &world.robot.planner.gripper);
             match j.failure {
                 None => println!("judge: holds — least friction for force closure μ = {:.3} (grid {:?}); holds at μ = 0.5: {}", j.min_mu, j.mu_grid, j.holds_at(0.5)),
                 Some(f) => println!("judge: does not hold ({f:?})"),
             }
         }
-        _ => println!(
+        None => println!(
             "no grasp after {} view(s): {}",
-            ep.views,
-            ep.stop.unwrap_or_default()
+            session.views.len(),
+            session.stop.clone().unwrap_or_default()
         ),
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let grasp = match &ep.plan.outcome {
-        Outcome::Grasp { grasp, .. } => Some(grasp.clone()),
-        _ => None,
-    };
+    let views: Vec<(PointCloud, Isometry3<f64>)> = session
+        .views
+        .iter()
+        .map(|v| (v.cloud.clone(), v.world_from_sensor))
+        .collect();
     let scene_svg = out.join("demo_scene.svg");
     std::fs::write(&scene_svg, scene_picture(&views, grasp.as_ref(), &name))
         .map_err(|e| format!("{}: {e}", scene_svg.display()))?;
     if let Some((cloud, pose)) = views.last() {
-        let (plan, trace) = planner::plan_traced(cloud, pose, &robot.planner);
+        let (plan, trace) = planner::plan_traced(cloud, pose, &world.robot.planner);
         let plan_svg = out.join("demo_plan.svg");
         let text = crate::svg::render(
             &plan,
             &trace,
-            &robot.planner,
+            &world.robot.planner,
             &format!("demo: {name}, last view"),
         );
         std::fs::write(&plan_svg, text).map_err(|e| format!("{}: {e}", plan_svg.display()))?;

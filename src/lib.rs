@@ -12,3 +12,4 @@ pub mod robot;
 pub mod service;
 pub mod sim;
 pub mod svg;
+pub mod ur;

@@ -1,0 +1,185 @@
+//! The reference UR5 client: what a robot PC beside a UR5 runs to use graspd.
+//!
+//! - [`rtde`]: joints over RTDE (TCP 30004), protocol version 2.
+//! - [`script`]: URScript `movej` / `movel` to the secondary interface (TCP 30002).
+//! - [`controller`]: a simulated controller speaking both, on 127.0.0.1.
+//! - [`client`]: the loop — capture, encode, plan, next view or grasp.
+//! - [`Graspd`]: the gRPC connection to a graspd (remote, or started in-process).
+//! - [`SimWorld`]: a scene, a wrist camera and a simulated controller.
+
+pub mod client;
+pub mod controller;
+pub mod rtde;
+pub mod script;
+
+use std::time::Duration;
+
+use nalgebra::Point3;
+
+use crate::cloud::PointCloud;
+use crate::robot::RobotProfile;
+use crate::service::{self, proto, ServiceConfig};
+use crate::sim::episode::reachable_first_view;
+use crate::sim::{Camera, Scene, Shape};
+
+type GrpcClient = proto::grasp_planner_client::GraspPlannerClient<tonic::transport::Channel>;
+
+/// A gRPC connection to graspd, with the runtime it runs on; optionally the
+/// server itself, started in this process on a free port.
+pub struct Graspd {
+    rt: tokio::runtime::Runtime,
+    client: GrpcClient,
+    server: Option<(
+        tokio::sync::oneshot::Sender<()>,
+        tokio::task::JoinHandle<Result<(), String>>,
+    )>,
+    /// host:port
+    pub addr: String,
+    /// Deadline of each call.
+    pub timeout: Duration,
+}
+
+impl Graspd {
+    fn runtime() -> Result<tokio::runtime::Runtime, String> {
+        tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .map_err(|e| format!("tokio runtime: {e}"))
+    }
+
+    async fn dial(addr: &str, patience: Duration) -> Result<GrpcClient, String> {
+        let until = std::time::Instant::now() + patience;
+        loop {
+            match GrpcClient::connect(format!("http://{addr}")).await {
+                Ok(c) => return Ok(c.max_encoding_message_size(64 << 20)),
+                Err(e) if std::time::Instant::now() > until => {
+                    return Err(format!("graspd at {addr}: {e}"))
+                }
+                Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+            }
+        }
+    }
+
+    /// Connects to a running graspd at `addr` (host:port).
+    pub fn connect(addr: &str) -> Result<Self, String> {
+        let rt = Self::runtime()?;
+        let client = rt.block_on(Self::dial(addr, Duration::from_secs(2)))?;
+        Ok(Self {
+            rt,
+            client,
+            server: None,
+            addr: addr.to_string(),
+            timeout: Duration::from_secs(10),
+        })
+    }
+
+    /// Starts a graspd with `config` on a free port of 127.0.0.1 and connects.
+    pub fn in_process(config: ServiceConfig) -> Result<Self, String> {
+        let rt = Self::runtime()?;
+        let listener = rt
+            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+            .map_err(|e| e.to_string())?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| e.to_string())?
+            .to_string();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = rt.spawn(service::run(listener, config, async move {
+            let _ = stopped.await;
+        }));
+        let client = rt.block_on(Self::dial(&addr, Duration::from_secs(5)))?;
+        Ok(Self {
+            rt,
+            client,
+            server: Some((stop, server)),
+            addr,
+            timeout: Duration::from_secs(10),
+        })
+    }
+
+    /// One `Plan` call.
+    pub fn plan(&mut self, req: proto::PlanRequest) -> Result<proto::PlanResponse, String> {
+        let mut req = tonic::Request::new(req);
+        req.set_timeout(self.timeout);
+        self.rt
+            .block_on(self.client.plan(req))
+            .map(|r| r.into_inner())
+            .map_err(|s| format!("graspd refused: {:?}: {}", s.code(), s.message()))
+    }
+
+    /// Stops the in-process server (if any), draining what is in flight.
+    pub fn shutdown(mut self) -> Result<(), String> {
+        if let Some((stop, server)) = self.server.take() {
+            let _ = stop.send(());
+            self.rt.block_on(server).map_err(|e| e.to_string())??;
+        }
+        Ok(())
+    }
+}
+
+/// A simulated tabletop: the scene, the Xtion on the UR5's wrist, and a
+/// simulated controller holding the arm's joints.
+pub struct SimWorld {
+    pub name: String,
+    pub scene: Scene,
+    pub camera: Camera,
+    pub robot: RobotProfile,
+    pub controller: controller::SimController,
+    /// Where the object stands (base frame) and its yaw.
+    pub xy: [f64; 2],
+    pub yaw: f64,
+}
+
+impl SimWorld {
+    /// A built-in object (or a mesh path) at a seeded random pose, x 0.45–0.60 m,
+    /// y ±0.15 m, any yaw; the arm at a reachable first view. The object is
+    /// drawn from the seed even when it is given, so `--seed S --object O`
+    /// replays the scene `--seed S` picked O for.
+    pub fn seeded(seed: u64, object: Option<&str>) -> Result<Self, String> {
+        let mut rng = crate::planner::geom::SplitMix64::new(seed);
+        let drawn = Shape::BUILTIN[rng.below(Shape::BUILTIN.len())];
+        let name = object.unwrap_or(drawn).to_string();
+        let shape = Shape::load(&name).map_err(|e| format!("--object: {e}"))?;
+        let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
+        let yaw = rng.unit() * std::f64::consts::TAU;
+        let scene = Scene::tabletop_at(&shape, xy, yaw);
+        let robot = RobotProfile::builtin_ur5();
+        let target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
+        let (_, q0) = reachable_first_view(&robot, &target)?;
+        let q0: [f64; 6] = q0
+            .try_into()
+            .map_err(|_| "the UR5 has six joints".to_string())?;
+        let controller = controller::SimController::start(q0)
+            .map_err(|e| format!("simulated controller: {e}"))?;
+        Ok(Self {
+            name,
+            scene,
+            camera: Camera::xtion(),
+            robot,
+            controller,
+            xy,
+            yaw,
+        })
+    }
+
+    /// An arm on the simulated controller (programs are always executed: nothing real moves).
+    pub fn arm(&self) -> Result<client::Arm, String> {
+        let rtde = rtde::Client::connect(self.controller.rtde_addr, 125.0, Duration::from_secs(5))
+            .map_err(|e| e.to_string())?;
+        Ok(client::Arm::Ur {
+            rtde,
+            secondary: self.controller.secondary_addr,
+            execute: true,
+            motion_timeout: Duration::from_secs(30),
+        })
+    }
+
+    /// The wrist camera's view at the arm's true joints.
+    pub fn capture(&self) -> Result<PointCloud, String> {
+        let chain = self.robot.chain.as_ref().ok_or("no chain")?;
+        let q = self.controller.state().q;
+        let pose = chain.forward(&q) * self.robot.flange_from_sensor;
+        Ok(self.camera.render(&self.scene, &pose))
+    }
+}
