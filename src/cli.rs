@@ -82,6 +82,9 @@ enum Command {
         #[arg(long)]
         workers: Option<usize>,
     },
+    /// The reference UR5 client: joints over RTDE (or the simulator, or files),
+    /// capture, Plan, next views by IK, the grasp as URScript (printed unless --execute).
+    Ur5(crate::ur::command::Ur5Args),
     /// Send one cloud to a running graspd and print the answer.
     Call(CallArgs),
     /// Objects × random standing poses through the closed loop (UR5, wrist camera,
@@ -196,6 +199,7 @@ pub fn main() -> ExitCode {
             workers,
         } => run_serve(config.as_deref(), listen, workers),
         Command::Call(args) => run_call(args),
+        Command::Ur5(args) => crate::ur::command::run(args),
         Command::Load {
             addr,
             robots,
@@ -600,7 +604,7 @@ fn run_serve(
     })
 }
 
-fn parse_codec(s: &str) -> Result<crate::cloud::wire::Codec, String> {
+pub fn parse_codec(s: &str) -> Result<crate::cloud::wire::Codec, String> {
     use crate::cloud::wire::Codec;
     match s {
         "none" => Ok(Codec::None),

@@ -3,8 +3,8 @@
 //! controller (RTDE and the secondary interface on 127.0.0.1) holds the arm;
 //! the reference client ([`crate::ur::client`]) reads the joints over RTDE,
 //! captures the wrist camera's view of a built-in object at a seeded random
-//! pose, sends it over gRPC exactly as a robot PC would (joints + 16-bit depth
-//! + zstd: the smallest encoding that keeps 1 mm), follows next views and
+//! pose, sends it over gRPC exactly as a robot PC would (joints, 16-bit depth
+//! and zstd: the smallest encoding that keeps 1 mm), follows next views and
 //! executes the grasp as URScript on the simulated controller; the grasp is
 //! judged on the true geometry; pictures of the scene and of the planner's
 //! view are written.

@@ -242,3 +242,57 @@ fn load_generator_reports_percentiles() {
     );
     assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{v}");
 }
+
+/// `graspd ur5` on the simulator: joints over RTDE from the simulated
+/// controller, the grasp executed as URScript, every step timed and framed.
+#[test]
+fn ur5_client_grasps_on_the_simulator() {
+    let (ok, text, err) = graspd(&["ur5", "--seed", "3", "--object", "bottle"]);
+    assert!(ok, "{err}");
+    assert!(text.contains("(RTDE, controller t"), "{text}");
+    assert!(
+        text.contains("[sensor optical frame] 16-bit depth"),
+        "{text}"
+    );
+    assert!(text.contains("def graspd_grasp():"), "{text}");
+    assert!(
+        text.contains("done: grasped and lifted after 1 view(s)"),
+        "{text}"
+    );
+}
+
+/// From a file with joints on the command line, the grasp is printed as
+/// URScript, not sent; limits above the caps are refused by flag.
+#[test]
+fn ur5_client_from_a_file_prints_the_script() {
+    let Some(cloud) = common::data_file("clouds/krylon.pcd") else {
+        return;
+    };
+    let cloud = cloud.to_str().unwrap();
+    let joints = "0,-1.9,1.9,-1.57,-1.57,0";
+    let (ok, text, err) = graspd(&["ur5", "--cloud", cloud, "--joints", joints]);
+    assert!(ok, "{err}");
+    assert!(
+        text.contains("int16 x, y, z at 1 mm"),
+        "an unorganized cloud is quantized: {text}"
+    );
+    assert!(text.contains("not sent (dry run"), "{text}");
+    assert!(text.contains("movel(["), "{text}");
+    let (ok, _, err) = graspd(&[
+        "ur5",
+        "--cloud",
+        cloud,
+        "--joints",
+        joints,
+        "--tool-speed",
+        "1",
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("--tool-speed 1 m/s: must be > 0 and ≤ 0.25"),
+        "{err}"
+    );
+    let (ok, _, err) = graspd(&["ur5", "--cloud", cloud, "--joints", "0,1"]);
+    assert!(!ok);
+    assert!(err.contains("--joints: 2 values"), "{err}");
+}

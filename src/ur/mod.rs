@@ -8,6 +8,7 @@
 //! - [`SimWorld`]: a scene, a wrist camera and a simulated controller.
 
 pub mod client;
+pub mod command;
 pub mod controller;
 pub mod rtde;
 pub mod script;
@@ -24,15 +25,18 @@ use crate::sim::{Camera, Scene, Shape};
 
 type GrpcClient = proto::grasp_planner_client::GraspPlannerClient<tonic::transport::Channel>;
 
+/// A server started by [`Graspd::in_process`]: its stop signal and task.
+type InProcessServer = (
+    tokio::sync::oneshot::Sender<()>,
+    tokio::task::JoinHandle<Result<(), String>>,
+);
+
 /// A gRPC connection to graspd, with the runtime it runs on; optionally the
 /// server itself, started in this process on a free port.
 pub struct Graspd {
     rt: tokio::runtime::Runtime,
     client: GrpcClient,
-    server: Option<(
-        tokio::sync::oneshot::Sender<()>,
-        tokio::task::JoinHandle<Result<(), String>>,
-    )>,
+    server: Option<InProcessServer>,
     /// host:port
     pub addr: String,
     /// Deadline of each call.
@@ -143,7 +147,13 @@ impl SimWorld {
         let shape = Shape::load(&name).map_err(|e| format!("--object: {e}"))?;
         let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
         let yaw = rng.unit() * std::f64::consts::TAU;
-        let scene = Scene::tabletop_at(&shape, xy, yaw);
+        Self::new(&name, &shape, xy, yaw)
+    }
+
+    /// `shape` standing at `xy` (base frame) turned by `yaw`; the arm at a
+    /// reachable first view.
+    pub fn new(name: &str, shape: &Shape, xy: [f64; 2], yaw: f64) -> Result<Self, String> {
+        let scene = Scene::tabletop_at(shape, xy, yaw);
         let robot = RobotProfile::builtin_ur5();
         let target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
         let (_, q0) = reachable_first_view(&robot, &target)?;
@@ -153,7 +163,7 @@ impl SimWorld {
         let controller = controller::SimController::start(q0)
             .map_err(|e| format!("simulated controller: {e}"))?;
         Ok(Self {
-            name,
+            name: name.to_string(),
             scene,
             camera: Camera::xtion(),
             robot,

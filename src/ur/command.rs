@@ -1,0 +1,259 @@
+//! `graspd ur5`: the reference client on the command line. Three sources of
+//! joints and views:
+//!
+//! - the simulator (default): a built-in object at a seeded pose, the
+//!   simulated controller on 127.0.0.1 (moves are executed: nothing real moves);
+//! - files: `--cloud FILE --joints q1,…,q6` (one view; moves are printed);
+//! - a real UR5: `--robot-host H` reads the joints over RTDE; views come from
+//!   `--capture-cmd` (run per view, writes a PCD to `$GRASPD_CAPTURE`) or one
+//!   `--cloud`; moves are printed unless `--execute` is given.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use super::client::{self, Arm, Log, Options};
+use super::script::Limits;
+use super::{rtde, Graspd, SimWorld};
+use crate::cloud::PointCloud;
+use crate::planner::Outcome;
+use crate::robot::RobotProfile;
+use crate::service::client::Encoding;
+use crate::service::ServiceConfig;
+
+#[derive(Debug, clap::Args)]
+pub struct Ur5Args {
+    /// graspd address (host:port). Without it, a graspd starts in this process.
+    #[arg(long)]
+    addr: Option<String>,
+    /// Robot profile id on the server.
+    #[arg(long, default_value = "ur5")]
+    robot_id: String,
+    /// Simulator: built-in object (bottle, cup, box, can, spray, beer, mayo) or a mesh path.
+    #[arg(long)]
+    object: Option<String>,
+    /// Simulator: seed of the scene.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// A cloud file (.pcd / .ply, camera optical frame) instead of the simulator's camera.
+    #[arg(long)]
+    cloud: Option<PathBuf>,
+    /// With --cloud and no robot: the arm's joints when it was taken [rad], base to wrist 3.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    joints: Option<Vec<f64>>,
+    /// A real UR controller's host: joints over RTDE, moves as URScript.
+    #[arg(long)]
+    robot_host: Option<String>,
+    #[arg(long, default_value_t = rtde::PORT)]
+    rtde_port: u16,
+    #[arg(long, default_value_t = super::script::SECONDARY_PORT)]
+    secondary_port: u16,
+    /// With --robot-host: a shell command run for each view that writes a PCD
+    /// (camera optical frame) to the path in $GRASPD_CAPTURE.
+    #[arg(long)]
+    capture_cmd: Option<String>,
+    /// Send the moves to the real robot (otherwise they are printed).
+    #[arg(long)]
+    execute: bool,
+    /// Views before giving up.
+    #[arg(long, default_value_t = 2)]
+    max_views: usize,
+    /// movej joint speed [rad/s] (cap 1.0).
+    #[arg(long, default_value_t = Limits::default().joint_speed)]
+    joint_speed: f64,
+    /// movej joint acceleration [rad/s²] (cap 1.4).
+    #[arg(long, default_value_t = Limits::default().joint_accel)]
+    joint_accel: f64,
+    /// movel tool speed [m/s] (cap 0.25).
+    #[arg(long, default_value_t = Limits::default().tool_speed)]
+    tool_speed: f64,
+    /// movel tool acceleration [m/s²] (cap 1.2).
+    #[arg(long, default_value_t = Limits::default().tool_accel)]
+    tool_accel: f64,
+    /// tool0 → TCP (midway between the pads) along tool0 z [m].
+    #[arg(long, default_value_t = Options::default().tcp_offset_m)]
+    tcp_offset_m: f64,
+    /// Lift after closing, along base z [m].
+    #[arg(long, default_value_t = Options::default().lift_m)]
+    lift_m: f64,
+    /// URScript line that opens the gripper.
+    #[arg(long, default_value_t = Options::default().gripper_open)]
+    gripper_open: String,
+    /// URScript line that closes the gripper.
+    #[arg(long, default_value_t = Options::default().gripper_close)]
+    gripper_close: String,
+    /// Wire encoding; default: the smallest that keeps 1 mm (depth for a camera image).
+    #[arg(long, value_enum)]
+    encoding: Option<Encoding>,
+    /// none, zstd or lz4 (with --encoding).
+    #[arg(long, default_value = "zstd")]
+    codec: String,
+}
+
+fn read_once(path: PathBuf) -> impl FnMut(&mut Log) -> Result<PointCloud, String> {
+    let mut used = false;
+    move |log: &mut Log| {
+        if std::mem::replace(&mut used, true) {
+            return Err(format!(
+                "{} is one view; a next view needs --capture-cmd or the simulator",
+                path.display()
+            ));
+        }
+        log.step("read", "", path.display().to_string());
+        crate::cloud::read_cloud(&path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+fn run_command(cmd: String) -> impl FnMut(&mut Log) -> Result<PointCloud, String> {
+    let dir = std::env::temp_dir().join(format!("graspd-ur5-{}", std::process::id()));
+    let mut n = 0;
+    move |log: &mut Log| {
+        n += 1;
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let path = dir.join(format!("view-{n}.pcd"));
+        log.step(
+            "capture",
+            "",
+            format!("running `{cmd}` with GRASPD_CAPTURE={}", path.display()),
+        );
+        let status = std::process::Command::new("sh")
+            .arg("-c")
+            .arg(&cmd)
+            .env("GRASPD_CAPTURE", &path)
+            .status()
+            .map_err(|e| format!("--capture-cmd: {e}"))?;
+        if !status.success() {
+            return Err(format!("--capture-cmd exited with {status}"));
+        }
+        crate::cloud::read_cloud(&path)
+            .map_err(|e| format!("--capture-cmd wrote {}: {e}", path.display()))
+    }
+}
+
+pub fn run(a: Ur5Args) -> Result<(), String> {
+    let encoding = match a.encoding {
+        Some(e) => Some((e, crate::cli::parse_codec(&a.codec)?)),
+        None => None,
+    };
+    let options = Options {
+        robot_id: a.robot_id.clone(),
+        max_views: a.max_views,
+        limits: Limits {
+            joint_speed: a.joint_speed,
+            joint_accel: a.joint_accel,
+            tool_speed: a.tool_speed,
+            tool_accel: a.tool_accel,
+        },
+        tcp_offset_m: a.tcp_offset_m,
+        lift_m: a.lift_m,
+        gripper_open: a.gripper_open.clone(),
+        gripper_close: a.gripper_close.clone(),
+        encoding,
+    };
+    options.validate()?;
+    let mut graspd = match &a.addr {
+        Some(addr) => Graspd::connect(addr)?,
+        None => Graspd::in_process(ServiceConfig::default())?,
+    };
+    println!(
+        "graspd at {}{}; frames: base = the UR base frame (graspd's world), joint space in rad, views in the camera's optical frame",
+        graspd.addr,
+        if a.addr.is_none() { " (in-process)" } else { "" }
+    );
+    let robot = RobotProfile::builtin_ur5();
+    let mut log = Log::new(true);
+    let session = if let Some(host) = &a.robot_host {
+        let timeout = Duration::from_secs(5);
+        let rtde = rtde::Client::connect((host.as_str(), a.rtde_port), 125.0, timeout)
+            .map_err(|e| format!("--robot-host {host}: {e}"))?;
+        let secondary =
+            std::net::ToSocketAddrs::to_socket_addrs(&(host.as_str(), a.secondary_port))
+                .map_err(|e| format!("--robot-host {host}: {e}"))?
+                .next()
+                .ok_or_else(|| format!("--robot-host {host}: resolves to nothing"))?;
+        println!(
+            "UR controller {host}: RTDE {}, URControl {:?}; moves {}",
+            a.rtde_port,
+            rtde.controller_version,
+            if a.execute {
+                "EXECUTED (--execute)"
+            } else {
+                "printed only (no --execute)"
+            }
+        );
+        let mut arm = Arm::Ur {
+            rtde,
+            secondary,
+            execute: a.execute,
+            motion_timeout: Duration::from_secs(120),
+        };
+        let mut capture: Box<client::Capture<'_>> = match (&a.capture_cmd, &a.cloud) {
+            (Some(cmd), _) => Box::new(run_command(cmd.clone())),
+            (None, Some(path)) => Box::new(read_once(path.clone())),
+            (None, None) => {
+                return Err("--robot-host needs --capture-cmd or --cloud for the views".into())
+            }
+        };
+        let mut call = |req| graspd.plan(req);
+        client::run(
+            &robot,
+            &mut arm,
+            &mut *capture,
+            &mut call,
+            &options,
+            &mut log,
+        )?
+    } else if let Some(path) = &a.cloud {
+        let q: [f64; 6] = a
+            .joints
+            .clone()
+            .ok_or("--cloud without --robot-host needs --joints q1,…,q6")?
+            .try_into()
+            .map_err(|q: Vec<f64>| format!("--joints: {} values, the UR5 has 6", q.len()))?;
+        let mut arm = Arm::Fixed(q);
+        let mut capture = read_once(path.clone());
+        let mut call = |req| graspd.plan(req);
+        client::run(
+            &robot,
+            &mut arm,
+            &mut capture,
+            &mut call,
+            &options,
+            &mut log,
+        )?
+    } else {
+        let world = SimWorld::seeded(a.seed, a.object.as_deref())?;
+        println!(
+            "simulator: {} at ({:.3}, {:.3}) m (base frame), seed {}; simulated controller RTDE {}, secondary {}",
+            world.name, world.xy[0], world.xy[1], a.seed, world.controller.rtde_addr, world.controller.secondary_addr
+        );
+        let mut arm = world.arm()?;
+        let mut capture = |_: &mut Log| world.capture();
+        let mut call = |req| graspd.plan(req);
+        let s = client::run(
+            &world.robot,
+            &mut arm,
+            &mut capture,
+            &mut call,
+            &options,
+            &mut log,
+        )?;
+        if let Some(Outcome::Grasp { grasp, .. }) = s.answer.as_ref().map(|x| &x.outcome) {
+            let j = crate::sim::judge::judge(&world.scene, grasp, &world.robot.planner.gripper);
+            match j.failure {
+                None => println!("judge: holds, least μ for force closure {:.3}", j.min_mu),
+                Some(f) => println!("judge: does not hold ({f:?})"),
+            }
+        }
+        s
+    };
+    graspd.shutdown()?;
+    match (&session.stop, session.grasped) {
+        (None, true) => println!(
+            "done: grasped and lifted after {} view(s)",
+            session.views.len()
+        ),
+        (Some(why), _) => println!("stopped after {} view(s): {why}", session.views.len()),
+        (None, false) => println!("stopped after {} view(s)", session.views.len()),
+    }
+    Ok(())
+}

@@ -1,0 +1,348 @@
+//! The reference UR5 client: RTDE against an end-point on 127.0.0.1 that
+//! answers with frames written out from the protocol description, and the
+//! whole loop (RTDE + URScript on the simulated controller, gRPC to a real
+//! graspd server on 127.0.0.1, the simulator's camera).
+
+use std::io::{Read, Write};
+use std::net::TcpListener;
+use std::time::Duration;
+
+use graspd::planner::Outcome;
+use graspd::service::ServiceConfig;
+use graspd::sim::Shape;
+use graspd::ur::client::{self, Arm, Log, Options};
+use graspd::ur::controller::SimController;
+use graspd::ur::{rtde, script, Graspd, SimWorld};
+
+/// What the test end-point does: read exactly `expect`, then write `reply`.
+type Exchange = (Vec<u8>, Vec<u8>);
+
+fn be(v: &[f64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_be_bytes()).collect()
+}
+
+/// A one-connection RTDE end-point on 127.0.0.1 that checks every request
+/// byte for byte and answers with the given bytes.
+fn endpoint(script: Vec<Exchange>) -> (String, std::thread::JoinHandle<Result<(), String>>) {
+    let l = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = l.local_addr().unwrap().to_string();
+    let h = std::thread::spawn(move || {
+        let (mut s, _) = l.accept().map_err(|e| e.to_string())?;
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        for (k, (expect, reply)) in script.into_iter().enumerate() {
+            let mut got = vec![0u8; expect.len()];
+            s.read_exact(&mut got)
+                .map_err(|e| format!("exchange {k}: {e}"))?;
+            if got != expect {
+                return Err(format!(
+                    "exchange {k}: got {got:02x?}, expected {expect:02x?}"
+                ));
+            }
+            s.write_all(&reply).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    });
+    (addr, h)
+}
+
+const NAMES: &[u8] = b"timestamp,actual_q,actual_qd,runtime_state";
+const TYPES: &[u8] = b"DOUBLE,VECTOR6D,VECTOR6D,UINT32";
+
+/// The handshake as the protocol description lays it out.
+fn handshake() -> Vec<Exchange> {
+    let mut setup = vec![0x00, (3 + 8 + NAMES.len()) as u8, b'O'];
+    setup.extend_from_slice(&[0x40, 0x5F, 0x40, 0, 0, 0, 0, 0]); // 125.0 Hz
+    setup.extend_from_slice(NAMES);
+    let mut recipe = vec![0x00, (3 + 1 + TYPES.len()) as u8, b'O', 0x01];
+    recipe.extend_from_slice(TYPES);
+    vec![
+        (
+            vec![0x00, 0x05, b'V', 0x00, 0x02],
+            vec![0x00, 0x04, b'V', 0x01],
+        ),
+        (
+            vec![0x00, 0x03, b'v'],
+            vec![
+                0x00, 19, b'v', 0, 0, 0, 5, 0, 0, 0, 12, 0, 0, 0, 1, 0, 0, 0x04, 0xd2,
+            ],
+        ),
+        (setup, recipe),
+    ]
+}
+
+fn data_package(t: f64, q: [f64; 6], state: u32) -> Vec<u8> {
+    let mut p = vec![0x00, 112, b'U', 0x01];
+    p.extend(be(&[t]));
+    p.extend(be(&q));
+    p.extend(be(&[0.0; 6]));
+    p.extend_from_slice(&state.to_be_bytes());
+    assert_eq!(p.len(), 112);
+    p
+}
+
+#[test]
+fn rtde_handshake_and_a_sample_byte_for_byte() {
+    let q = [0.1, -1.5, 1.4, -1.2, -1.57, 3.0];
+    let mut s = handshake();
+    let mut after_start = vec![0x00, 0x04, b'S', 0x01];
+    // A text message in between: "hi" from "URC", level 1.
+    after_start.extend_from_slice(&[0x00, 3 + 1 + 2 + 1 + 3 + 1, b'M', 2, b'h', b'i', 3]);
+    after_start.extend_from_slice(b"URC");
+    after_start.push(1);
+    after_start.extend(data_package(12.5, q, 2));
+    s.push((vec![0x00, 0x03, b'S'], after_start));
+    // A package already in flight when the pause arrives, then the reply.
+    let mut after_pause = data_package(12.508, [9.0; 6], 2);
+    after_pause.extend_from_slice(&[0x00, 0x04, b'P', 0x01]);
+    s.push((vec![0x00, 0x03, b'P'], after_pause));
+    let (addr, h) = endpoint(s);
+    let mut c = rtde::Client::connect(&addr, 125.0, Duration::from_secs(5)).unwrap();
+    assert_eq!(c.controller_version, [5, 12, 1, 1234]);
+    let sample = c.read().unwrap();
+    assert_eq!(
+        sample.actual_q, q,
+        "the sample read is the first after start"
+    );
+    assert_eq!(sample.timestamp_s, 12.5);
+    assert_eq!(sample.runtime_state, 2);
+    assert_eq!(c.messages.len(), 1);
+    assert_eq!(
+        (
+            c.messages[0].message.as_str(),
+            c.messages[0].source.as_str()
+        ),
+        ("hi", "URC")
+    );
+    h.join().unwrap().unwrap();
+}
+
+#[test]
+fn rtde_refusals_are_named() {
+    let (addr, h) = endpoint(vec![(
+        vec![0x00, 0x05, b'V', 0x00, 0x02],
+        vec![0x00, 0x04, b'V', 0x00],
+    )]);
+    let e = rtde::Client::connect(&addr, 125.0, Duration::from_secs(5))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("protocol version 2"), "{e}");
+    h.join().unwrap().unwrap();
+
+    let mut s = handshake();
+    let mut reply = vec![0x00, 0, b'O', 0x00];
+    reply.extend_from_slice(b"DOUBLE,VECTOR6D,NOT_FOUND,UINT32");
+    reply[1] = reply.len() as u8;
+    s[2].1 = reply;
+    let (addr, h) = endpoint(s);
+    let e = rtde::Client::connect(&addr, 125.0, Duration::from_secs(5))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("`actual_qd`"), "{e}");
+    h.join().unwrap().unwrap();
+
+    // A peer that says nothing: a timeout, not a hang.
+    let l = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = l.local_addr().unwrap();
+    let e = rtde::Client::connect(addr, 125.0, Duration::from_millis(200))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("reading a header"), "{e}");
+}
+
+fn run_sim(world: &SimWorld, graspd: &mut Graspd, options: &Options) -> client::Session {
+    let mut arm = world.arm().unwrap();
+    let mut log = Log::new(false);
+    let mut capture = |_: &mut Log| world.capture();
+    let mut call = |req| graspd.plan(req);
+    client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        options,
+        &mut log,
+    )
+    .unwrap()
+}
+
+fn close(a: &[f64; 6], b: &[f64; 6], tol: f64) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() < tol)
+}
+
+#[test]
+fn the_whole_loop_grasps_a_bottle_through_a_real_server() {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let session = run_sim(&world, &mut graspd, &Options::default());
+    graspd.shutdown().unwrap();
+    assert_eq!(session.stop, None, "{:?}", session.log);
+    assert!(session.grasped);
+    assert_eq!(session.views.len(), 1);
+    let Some(Outcome::Grasp { grasp, .. }) = session.answer.as_ref().map(|a| &a.outcome) else {
+        panic!("no grasp: {:?}", session.log)
+    };
+    // The program the controller received is the grasp: open, pre-grasp,
+    // approach, close, lift — at the default limits — and the arm ended at the lift.
+    let state = world.controller.state();
+    assert_eq!(state.programs.len(), 1);
+    let (moves, other) = script::parse_moves(&state.programs[0]).unwrap();
+    let m = session.motion.as_ref().unwrap();
+    assert_eq!(moves.len(), 3);
+    for (got, want) in moves.iter().zip([m.pre_grasp, m.grasp, m.lift]) {
+        assert!(close(got, &want, 1e-6), "{got:?} vs {want:?}");
+    }
+    assert!(
+        close(&state.q, &moves[2], 1e-9),
+        "the arm ended at the lift"
+    );
+    assert_eq!(state.runtime_state, 2);
+    assert!(
+        other.contains(&"set_tool_digital_out(0, True)".to_string()),
+        "{other:?}"
+    );
+    assert!(
+        state.programs[0].contains("movej([") && state.programs[0].contains("a=0.500, v=0.250")
+    );
+    assert!(state.programs[0].contains("a=0.250, v=0.050"));
+    // At the grasp joints the TCP (0.15 m along tool0 z) is the planned grasp.
+    let chain = world.robot.chain.as_ref().unwrap();
+    let tcp = chain.forward(&m.grasp) * nalgebra::Point3::new(0.0, 0.0, 0.15);
+    let want = nalgebra::Point3::from(grasp.position);
+    assert!((tcp - want).norm() < 1e-4, "TCP {tcp} vs {want}");
+    // The server found the sensor pose from the joints the client read over RTDE.
+    let v = &session.views[0];
+    let fk = chain.forward(&v.joints) * world.robot.flange_from_sensor;
+    assert!((fk.translation.vector - v.world_from_sensor.translation.vector).norm() < 1e-6);
+    // Every step names its frame.
+    assert!(session
+        .log
+        .iter()
+        .any(|l| l.contains("plan") && l.contains("[base]")));
+    assert!(session
+        .log
+        .iter()
+        .any(|l| l.contains("encode") && l.contains("16-bit depth")));
+    let j = graspd::sim::judge::judge(&world.scene, grasp, &world.robot.planner.gripper);
+    assert!(j.holds_at(0.5), "{j:?}");
+}
+
+#[test]
+fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
+    // The paper's Fig. 10 box, turned 25°: the first view asks for a second.
+    let shape = Shape::Box {
+        x: 0.05,
+        y: 0.065,
+        z: 0.20,
+    };
+    let world = SimWorld::new("box", &shape, [0.5, 0.05], 25f64.to_radians()).unwrap();
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let session = run_sim(&world, &mut graspd, &Options::default());
+    graspd.shutdown().unwrap();
+    assert_eq!(session.views.len(), 2, "{:#?}", session.log);
+    let state = world.controller.state();
+    assert!(
+        state.programs[0].starts_with("def graspd_view():\n  movej(["),
+        "{}",
+        state.programs[0]
+    );
+    let (moves, _) = script::parse_moves(&state.programs[0]).unwrap();
+    // The second view was taken at the joints the view program moved to.
+    assert!(close(&session.views[1].joints, &moves[0], 1e-9));
+    assert!(matches!(
+        session.answer.as_ref().unwrap().outcome,
+        Outcome::Grasp { .. }
+    ));
+    assert!(session.grasped, "{:?}", session.stop);
+}
+
+#[test]
+fn without_execute_nothing_is_sent() {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let q0 = world.controller.state().q;
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let mut arm = match world.arm().unwrap() {
+        Arm::Ur {
+            rtde,
+            secondary,
+            motion_timeout,
+            ..
+        } => Arm::Ur {
+            rtde,
+            secondary,
+            execute: false,
+            motion_timeout,
+        },
+        a => a,
+    };
+    let mut log = Log::new(false);
+    let mut capture = |_: &mut Log| world.capture();
+    let mut call = |req| graspd.plan(req);
+    let session = client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &Options::default(),
+        &mut log,
+    )
+    .unwrap();
+    graspd.shutdown().unwrap();
+    assert!(!session.grasped);
+    assert!(session.stop.as_deref().unwrap().contains("dry run"));
+    assert!(
+        session.log.iter().any(|l| l.contains("movel([")),
+        "the script is printed"
+    );
+    let state = world.controller.state();
+    assert!(state.programs.is_empty());
+    assert_eq!(state.q, q0);
+}
+
+#[test]
+fn bad_options_are_refused_before_anything_moves() {
+    let c = SimController::start([0.0; 6]).unwrap();
+    let rtde = rtde::Client::connect(c.rtde_addr, 125.0, Duration::from_secs(5)).unwrap();
+    let mut arm = Arm::Ur {
+        rtde,
+        secondary: c.secondary_addr,
+        execute: true,
+        motion_timeout: Duration::from_secs(5),
+    };
+    let mut options = Options::default();
+    options.limits.joint_speed = 3.0;
+    let mut capture = |_: &mut Log| -> Result<graspd::cloud::PointCloud, String> {
+        panic!("nothing is captured with bad options")
+    };
+    let mut call = |_| -> Result<graspd::service::proto::PlanResponse, String> {
+        panic!("nothing is planned with bad options")
+    };
+    let robot = graspd::robot::RobotProfile::builtin_ur5();
+    let e = client::run(
+        &robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &options,
+        &mut Log::new(false),
+    )
+    .err()
+    .unwrap();
+    assert!(e.contains("--joint-speed 3") && e.contains("≤ 1"), "{e}");
+    options.limits.joint_speed = 0.25;
+    options.gripper_close = "a\nb".into();
+    let e = client::run(
+        &robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &options,
+        &mut Log::new(false),
+    )
+    .err()
+    .unwrap();
+    assert!(e.contains("--gripper-close"), "{e}");
+    assert!(c.state().programs.is_empty());
+}
