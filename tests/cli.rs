@@ -296,3 +296,46 @@ fn ur5_client_from_a_file_prints_the_script() {
     assert!(!ok);
     assert!(err.contains("--joints: 2 values"), "{err}");
 }
+
+/// The real-robot path — `--robot-host` with RTDE and secondary ports and a
+/// `--capture-cmd` — against a simulated controller on 127.0.0.1: without
+/// `--execute` nothing reaches the controller; with it, the program does.
+#[test]
+fn ur5_client_drives_a_controller_only_with_execute() {
+    use graspd::ur::controller::SimController;
+    let Some(cloud) = common::data_file("clouds/krylon.pcd") else {
+        return;
+    };
+    let c = SimController::start([0.0, -1.9, 1.9, -1.57, -1.57, 0.0]).unwrap();
+    let (rtde, sec) = (
+        c.rtde_addr.port().to_string(),
+        c.secondary_addr.port().to_string(),
+    );
+    let capture = format!("cp '{}' \"$GRASPD_CAPTURE\"", cloud.display());
+    let args = [
+        "ur5",
+        "--robot-host",
+        "127.0.0.1",
+        "--rtde-port",
+        &rtde,
+        "--secondary-port",
+        &sec,
+        "--capture-cmd",
+        &capture,
+    ];
+    let (ok, text, err) = graspd(&args);
+    assert!(ok, "{err}");
+    assert!(text.contains("URControl [5, 11, 0, 0]"), "{text}");
+    assert!(text.contains("printed only (no --execute)"), "{text}");
+    assert!(text.contains("GRASPD_CAPTURE="), "{text}");
+    assert!(c.state().programs.is_empty(), "a dry run sends nothing");
+
+    let mut with_execute = args.to_vec();
+    with_execute.push("--execute");
+    let (ok, text, err) = graspd(&with_execute);
+    assert!(ok, "{err}");
+    assert!(text.contains("done: grasped and lifted"), "{text}");
+    let state = c.state();
+    assert_eq!(state.programs.len(), 1);
+    assert!(state.programs[0].starts_with("def graspd_grasp():"));
+}
