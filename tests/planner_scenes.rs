@@ -182,24 +182,52 @@ fn wide_face_sends_the_sensor_tangent_and_the_side_is_grasped() {
         "width {}",
         g.object_width_m
     );
+    // The alternative sees the same plane edge-on from its other side: the
+    // chosen position turned by π about the principal axis through the
+    // centre; from there the other narrow side is grasped.
+    assert_eq!(nv.alternatives.len(), 1);
+    let alt = nv.alternatives[0];
+    let object = p.object.as_ref().unwrap().world_from_object;
+    let centre = Vector3::from(object.position);
+    let axis = object.to_isometry().rotation * Vector3::y_axis();
+    let turned = centre
+        + nalgebra::UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI)
+            * (Vector3::from(nv.sensor_position) - centre);
+    assert!(
+        (turned - Vector3::from(alt.position)).norm() < 1e-6,
+        "{turned} vs {:?}",
+        alt.position
+    );
+    let third = follow_pose(&v, &p, &alt, nv.distance_m);
+    let (g, _) = expect_grasp(&third);
+    assert!(
+        (g.object_width_m - 0.06).abs() < 0.008,
+        "width {}",
+        g.object_width_m
+    );
 }
 
 /// Renders the scene again from the next view's sensor pose.
 fn follow(v: &View, first: &Plan, nv: &NextView) -> Plan {
-    let pose: Isometry3<f64> = Pose {
+    let pose = Pose {
         position: nv.sensor_position,
         orientation: nv.sensor_orientation,
-    }
-    .to_isometry();
+    };
+    follow_pose(v, first, &pose, nv.distance_m)
+}
+
+/// Renders the scene from `next` (R from the object centre, looking at it).
+fn follow_pose(v: &View, first: &Plan, next: &Pose, distance_m: f64) -> Plan {
+    let pose: Isometry3<f64> = next.to_isometry();
     let centre = Vector3::from(first.object.as_ref().unwrap().world_from_object.position);
-    let d = (Vector3::from(nv.sensor_position) - centre).norm();
+    let d = (Vector3::from(next.position) - centre).norm();
     assert!(
-        (d - nv.distance_m).abs() < 1e-9,
+        (d - distance_m).abs() < 1e-9,
         "sensor at R from the object centre: {d}"
     );
     let optical = pose.rotation * Vector3::z();
     assert!(
-        optical.dot(&(centre - Vector3::from(nv.sensor_position)).normalize()) > 1.0 - 1e-9,
+        optical.dot(&(centre - Vector3::from(next.position)).normalize()) > 1.0 - 1e-9,
         "looks at the centre"
     );
     let cloud = Camera::kinect().render(&v.scene, &pose);

@@ -35,6 +35,13 @@ impl Rule {
             Self::Perpendicular => "perpendicular",
         }
     }
+
+    /// The rule named `s` (as [`Rule::as_str`] writes it).
+    pub fn parse(s: &str) -> Option<Self> {
+        [Self::Tangent, Self::Perpendicular]
+            .into_iter()
+            .find(|r| r.as_str() == s)
+    }
 }
 
 /// Why the current view gave no grasp.
@@ -55,6 +62,19 @@ pub enum Trigger {
 }
 
 impl Trigger {
+    pub const ALL: [Trigger; 5] = [
+        Self::NoGraspableRow,
+        Self::ZoneShorterThanHand,
+        Self::XozFailed,
+        Self::XoyFailed,
+        Self::TooDeep,
+    ];
+
+    /// The trigger named `s` (as [`Trigger::as_str`] writes it).
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.as_str() == s)
+    }
+
     /// The name used in JSON and the proto.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -72,6 +92,9 @@ impl Trigger {
 pub struct NextViewPlan {
     /// The sensor pose to move to, world frame.
     pub world_from_sensor: Isometry3<f64>,
+    /// The same plane seen the same way from its other side (the opposite
+    /// direction in XOZ, β − π): for an arm that cannot reach the first.
+    pub alternative: Isometry3<f64>,
     pub rule: Rule,
     /// α: angle between the projected main plane and the object Z axis [rad].
     pub alpha_rad: f64,
@@ -144,21 +167,27 @@ pub fn next_view(
     // Eq. 4: rotate the sensor position about the principal axis through the centre.
     let centre = Point3::from(frame.world_from_object.translation.vector);
     let axis = Unit::new_normalize(frame.y());
-    let turn = UnitQuaternion::from_axis_angle(&axis, beta_rad);
-    let sensor = Point3::from(world_from_sensor.translation.vector);
-    let rotated = centre + turn * (sensor - centre);
-    let dir = (rotated - centre).normalize();
-    let position = centre + dir * nv.distance_m;
-    // Same turn for the orientation, then aim the optical axis (z) at the centre.
-    let orientation = turn * world_from_sensor.rotation;
-    let optical = orientation * Vector3::z();
-    let aim = UnitQuaternion::rotation_between(&optical, &(centre - position))
-        .unwrap_or_else(UnitQuaternion::identity);
+    let view = |beta: f64| {
+        let turn = UnitQuaternion::from_axis_angle(&axis, beta);
+        let sensor = Point3::from(world_from_sensor.translation.vector);
+        let rotated = centre + turn * (sensor - centre);
+        let dir = (rotated - centre).normalize();
+        let position = centre + dir * nv.distance_m;
+        // Same turn for the orientation, then aim the optical axis (z) at the centre.
+        let orientation = turn * world_from_sensor.rotation;
+        let optical = orientation * Vector3::z();
+        let aim = UnitQuaternion::rotation_between(&optical, &(centre - position))
+            .unwrap_or_else(UnitQuaternion::identity);
+        Isometry3::from_parts(Translation3::from(position.coords), aim * orientation)
+    };
+    let mirrored = if beta_rad > 0.0 {
+        beta_rad - std::f64::consts::PI
+    } else {
+        beta_rad + std::f64::consts::PI
+    };
     Some(NextViewPlan {
-        world_from_sensor: Isometry3::from_parts(
-            Translation3::from(position.coords),
-            aim * orientation,
-        ),
+        world_from_sensor: view(beta_rad),
+        alternative: view(mirrored),
         rule,
         alpha_rad,
         beta_rad,
@@ -166,4 +195,32 @@ pub fn next_view(
         main_plane_points: inliers.len(),
         distance_m: nv.distance_m,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Names go over the wire: each parses back (a hand-kept list once
+    /// missed `xoy_failed`, and such an answer could not be read by clients).
+    #[test]
+    fn every_rule_and_trigger_name_parses_back() {
+        for t in Trigger::ALL {
+            // Exhaustive: a new variant must be added to ALL to compile here.
+            match t {
+                Trigger::NoGraspableRow
+                | Trigger::ZoneShorterThanHand
+                | Trigger::XozFailed
+                | Trigger::XoyFailed
+                | Trigger::TooDeep => {}
+            }
+            assert_eq!(Trigger::parse(t.as_str()), Some(t));
+        }
+        let names: std::collections::HashSet<_> = Trigger::ALL.iter().map(|t| t.as_str()).collect();
+        assert_eq!(names.len(), 5);
+        for r in [Rule::Tangent, Rule::Perpendicular] {
+            assert_eq!(Rule::parse(r.as_str()), Some(r));
+        }
+        assert_eq!(Trigger::parse("bogus"), None);
+    }
 }

@@ -88,6 +88,9 @@ pub struct NextView {
     pub main_plane_width_m: f64,
     /// R [m].
     pub distance_m: f64,
+    /// Other sensor poses (world frame) that show the main plane the same
+    /// way — from its other side — for an arm that cannot reach the first.
+    pub alternatives: Vec<Pose>,
 }
 
 impl NextView {
@@ -103,7 +106,18 @@ impl NextView {
             beta_rad: nv.beta_rad,
             main_plane_width_m: nv.main_plane_width_m,
             distance_m: nv.distance_m,
+            alternatives: vec![Pose::from(&nv.alternative)],
         }
+    }
+
+    /// The sensor poses to try, in order: the chosen one, then the alternatives.
+    pub fn candidates(&self) -> impl Iterator<Item = Isometry3<f64>> + '_ {
+        std::iter::once(Pose {
+            position: self.sensor_position,
+            orientation: self.sensor_orientation,
+        })
+        .chain(self.alternatives.iter().copied())
+        .map(|p| p.to_isometry())
     }
 }
 

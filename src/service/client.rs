@@ -344,19 +344,15 @@ pub fn answer_from_response(
         Ok(proto::Outcome::NextView) => {
             let nv = r.next_view.as_ref().ok_or("next_view missing")?;
             let p = pose(&nv.sensor_pose)?;
-            let rule = [Rule::Tangent, Rule::Perpendicular]
-                .into_iter()
-                .find(|x| x.as_str() == nv.rule)
-                .ok_or("unknown rule")?;
-            let trigger = [
-                Trigger::NoGraspableRow,
-                Trigger::ZoneShorterThanHand,
-                Trigger::XozFailed,
-                Trigger::TooDeep,
-            ]
-            .into_iter()
-            .find(|x| x.as_str() == nv.trigger)
-            .ok_or("unknown trigger")?;
+            let rule =
+                Rule::parse(&nv.rule).ok_or_else(|| format!("unknown rule {:?}", nv.rule))?;
+            let trigger = Trigger::parse(&nv.trigger)
+                .ok_or_else(|| format!("unknown trigger {:?}", nv.trigger))?;
+            let alternatives = nv
+                .alternatives
+                .iter()
+                .map(|p| pose(&Some(*p)))
+                .collect::<Result<_, _>>()?;
             Outcome::NextView {
                 next_view: NextView {
                     sensor_position: p.position,
@@ -367,6 +363,7 @@ pub fn answer_from_response(
                     beta_rad: nv.beta_rad,
                     main_plane_width_m: nv.main_plane_width_m,
                     distance_m: nv.distance_m,
+                    alternatives,
                 },
             }
         }

@@ -509,6 +509,11 @@ impl From<&PlanReply> for proto::PlanResponse {
                     beta_rad: nv.beta_rad,
                     main_plane_width_m: nv.main_plane_width_m,
                     distance_m: nv.distance_m,
+                    alternatives: nv
+                        .alternatives
+                        .iter()
+                        .map(|p| pose_msg(&p.position, &p.orientation))
+                        .collect(),
                 }),
             ),
             Outcome::NoObject => (proto::Outcome::NoObject, None, Vec::new(), None),

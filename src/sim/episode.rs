@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use super::judge::{judge, Judgement};
 use super::{look_at, Camera, Scene};
 use crate::cloud::PointCloud;
-use crate::planner::{Outcome, Plan, Pose};
+use crate::planner::{NextView, Outcome, Plan};
 use crate::robot::{IkOptions, RobotProfile};
 
 /// A UR5 pose with the arm up and the wrist pointing forward.
@@ -133,6 +133,32 @@ pub fn reach_along_ray(
     first
 }
 
+/// Joints for a next view: its chosen pose, else its alternatives, each
+/// also from closer along its axis ([`reach_along_ray`]); with the index of
+/// the candidate reached (0 = the chosen pose).
+pub fn reach_view(
+    robot: &RobotProfile,
+    next: &NextView,
+    current: &[f64],
+) -> Result<(Vec<f64>, usize), String> {
+    let mut first = None;
+    for (k, pose) in next.candidates().enumerate() {
+        match reach_along_ray(
+            robot,
+            &pose,
+            next.distance_m,
+            current,
+            robot.planner.sensor.min_range_m,
+        ) {
+            Ok(q) => return Ok((q, k)),
+            Err(e) => {
+                first.get_or_insert(e);
+            }
+        }
+    }
+    Err(first.unwrap_or_else(|| "no candidate view".into()))
+}
+
 /// Plans on a cloud seen from a sensor pose, with the arm's joints at that
 /// view (what a robot sends): in-process, or through a server.
 pub type Planner<'a> =
@@ -167,7 +193,7 @@ pub fn run(
         let cloud = camera.render(scene, &world_from_sensor);
         let plan = planner(&cloud, &world_from_sensor, &q)?;
         plan_ms += plan.plan_ms;
-        let (next, range_m) = match &plan.outcome {
+        let next = match &plan.outcome {
             Outcome::Grasp { grasp, .. } => {
                 let judgement = Some(judge(scene, grasp, &robot.planner.gripper));
                 return Ok(Episode {
@@ -178,14 +204,7 @@ pub fn run(
                     stop: None,
                 });
             }
-            Outcome::NextView { next_view } => (
-                Pose {
-                    position: next_view.sensor_position,
-                    orientation: next_view.sensor_orientation,
-                }
-                .to_isometry(),
-                next_view.distance_m,
-            ),
+            Outcome::NextView { next_view } => next_view.clone(),
             Outcome::NoObject | Outcome::NoGrasp => {
                 let why = format!("{}: {}", plan.outcome.name(), plan.reason);
                 return Ok(stopped(view, plan, plan_ms, why));
@@ -195,8 +214,8 @@ pub fn run(
             let why = format!("view limit {max_views} reached");
             return Ok(stopped(view, plan, plan_ms, why));
         }
-        match reach_along_ray(robot, &next, range_m, &q, robot.planner.sensor.min_range_m) {
-            Ok(solution) => q = solution,
+        match reach_view(robot, &next, &q) {
+            Ok((solution, _)) => q = solution,
             Err(e) => {
                 return Ok(stopped(
                     view,

@@ -22,7 +22,7 @@ use crate::planner::{Grasp, Outcome, Pose};
 use crate::robot::{IkOptions, RobotProfile};
 use crate::service::client::{self, Encoding};
 use crate::service::proto;
-use crate::sim::episode::{reach_along_ray, Answer};
+use crate::sim::episode::{reach_view, Answer};
 
 /// The step log: each line timed from the start of the session.
 pub struct Log {
@@ -532,11 +532,6 @@ pub fn run(
                     let why = format!("view limit {} reached", options.max_views);
                     return finish(session, log, Some(why));
                 }
-                let target = Pose {
-                    position: next_view.sensor_position,
-                    orientation: next_view.sensor_orientation,
-                }
-                .to_isometry();
                 log.step(
                     "next",
                     "base",
@@ -547,14 +542,20 @@ pub fn run(
                         next_view.trigger.as_str()
                     ),
                 );
-                let q = match reach_along_ray(
-                    robot,
-                    &target,
-                    next_view.distance_m,
-                    &joints,
-                    robot.planner.sensor.min_range_m,
-                ) {
-                    Ok(q) => q,
+                let q = match reach_view(robot, next_view, &joints) {
+                    Ok((q, 0)) => q,
+                    Ok((q, k)) => {
+                        let alt = &next_view.alternatives[k - 1];
+                        log.step(
+                            "next",
+                            "base",
+                            format!(
+                                "out of reach; alternative {k} (the plane's other side) from {}",
+                                fmt_p(&alt.position)
+                            ),
+                        );
+                        q
+                    }
                     Err(e) => {
                         return finish(session, log, Some(format!("next view unreachable: {e}")))
                     }
