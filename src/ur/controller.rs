@@ -145,14 +145,15 @@ fn rtde_session(mut s: TcpStream, state: Shared, stop: Arc<AtomicBool>, born: In
     let mut period: Option<Duration> = None;
     let mut streaming = false;
     let mut next_send = Instant::now();
+    // Idle, a blocking peek wakes as soon as a request arrives (its timeout
+    // only bounds how long a stop goes unseen). Streaming, socket timeouts are
+    // too coarse (kernel ticks, up to 10 ms) to pace packages, so the wait is a
+    // non-blocking peek and a short sleep.
+    let _ = s.set_read_timeout(Some(Duration::from_millis(20)));
     while !stop.load(Ordering::SeqCst) {
-        // Wait for a request until the next data package is due.
-        let wait = if streaming {
-            next_send.saturating_duration_since(Instant::now())
-        } else {
-            Duration::from_millis(20)
-        };
-        let _ = s.set_read_timeout(Some(wait.max(Duration::from_millis(1))));
+        if s.set_nonblocking(streaming).is_err() {
+            return;
+        }
         let mut first = [0u8; 1];
         match s.peek(&mut first) {
             Ok(0) => return,
@@ -163,31 +164,42 @@ fn rtde_session(mut s: TcpStream, state: Shared, stop: Arc<AtomicBool>, born: In
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) =>
             {
-                if streaming && Instant::now() >= next_send {
-                    let Some((id, names)) = &recipe else { return };
-                    let a = state.lock().unwrap().clone();
-                    let mut p = vec![*id];
-                    for n in names {
-                        match n.as_str() {
-                            "timestamp" => {
-                                p.extend_from_slice(&born.elapsed().as_secs_f64().to_be_bytes())
-                            }
-                            "actual_q" => a.q.iter().for_each(|v| p.extend(v.to_be_bytes())),
-                            "actual_qd" => a.qd.iter().for_each(|v| p.extend(v.to_be_bytes())),
-                            _ => p.extend_from_slice(&a.runtime_state.to_be_bytes()),
-                        }
-                    }
-                    if s.write_all(&frame(kind::DATA_PACKAGE, &p)).is_err() {
-                        return;
-                    }
-                    next_send += period.unwrap_or(Duration::from_millis(8));
+                if !streaming {
+                    continue;
                 }
+                let now = Instant::now();
+                if now < next_send {
+                    std::thread::sleep((next_send - now).min(Duration::from_micros(200)));
+                    continue;
+                }
+                let Some((id, names)) = &recipe else { return };
+                let a = state.lock().unwrap().clone();
+                let mut p = vec![*id];
+                for n in names {
+                    match n.as_str() {
+                        "timestamp" => {
+                            p.extend_from_slice(&born.elapsed().as_secs_f64().to_be_bytes())
+                        }
+                        "actual_q" => a.q.iter().for_each(|v| p.extend(v.to_be_bytes())),
+                        "actual_qd" => a.qd.iter().for_each(|v| p.extend(v.to_be_bytes())),
+                        _ => p.extend_from_slice(&a.runtime_state.to_be_bytes()),
+                    }
+                }
+                let _ = s.set_nonblocking(false);
+                if s.write_all(&frame(kind::DATA_PACKAGE, &p)).is_err() {
+                    return;
+                }
+                next_send += period.unwrap_or(Duration::from_millis(8));
                 continue;
             }
             Err(_) => return,
         }
+        let _ = s.set_nonblocking(false);
+        // A whole package is there or on its way: read it with a real timeout.
         let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
-        let Ok((k, payload)) = read_package(&mut s) else {
+        let read = read_package(&mut s);
+        let _ = s.set_read_timeout(Some(Duration::from_millis(20)));
+        let Ok((k, payload)) = read else {
             return;
         };
         let reply = match k {

@@ -1,0 +1,67 @@
+//! The reference UR5 client's own hot path: a fresh joint reading over RTDE
+//! (start, one data package, pause) from the simulated controller on
+//! loopback, encoding a 640×480 view the way the client sends it (16-bit
+//! depth + zstd, K fitted from the cloud), and the IK of a grasp's three
+//! targets. Run: `cargo bench --bench ur`.
+
+use divan::{black_box, Bencher};
+use graspd::cloud::wire::Codec;
+use graspd::planner::{self, Outcome};
+use graspd::robot::RobotProfile;
+use graspd::service::client::{self, Encoding};
+use graspd::ur::client::{grasp_motion, Options};
+use graspd::ur::{controller::SimController, rtde, SimWorld};
+
+fn main() {
+    divan::main();
+}
+
+#[divan::bench(sample_count = 200)]
+fn rtde_read_joints(bencher: Bencher) {
+    let c = SimController::start([0.0, -1.9, 1.9, -1.57, -1.57, 0.0]).unwrap();
+    let mut rtde =
+        rtde::Client::connect(c.rtde_addr, 500.0, std::time::Duration::from_secs(5)).unwrap();
+    bencher.bench_local(|| black_box(rtde.read().unwrap()));
+}
+
+#[divan::bench]
+fn encode_depth16_zstd(bencher: Bencher) {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let cloud = world.capture().unwrap();
+    let names: Vec<String> = world
+        .robot
+        .chain
+        .as_ref()
+        .unwrap()
+        .joint_names()
+        .map(String::from)
+        .collect();
+    let q = world.controller.state().q;
+    bencher.bench_local(|| {
+        client::plan_request(
+            "ur5",
+            black_box(&cloud),
+            Encoding::Depth,
+            Codec::Zstd,
+            Some((&names, &q)),
+            None,
+            "bench",
+        )
+        .unwrap()
+    });
+}
+
+#[divan::bench]
+fn grasp_ik_three_targets(bencher: Bencher) {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let robot = RobotProfile::builtin_ur5();
+    let chain = robot.chain.as_ref().unwrap();
+    let q = world.controller.state().q;
+    let pose = chain.forward(&q) * robot.flange_from_sensor;
+    let plan = planner::plan(&world.capture().unwrap(), &pose, &robot.planner);
+    let Outcome::Grasp { grasp, .. } = plan.outcome else {
+        panic!("the seeded bottle is grasped: {}", plan.reason)
+    };
+    let options = Options::default();
+    bencher.bench_local(|| grasp_motion(&robot, black_box(&grasp), &options, &q).unwrap());
+}
