@@ -702,9 +702,70 @@ fn run_call(args: CallArgs) -> Result<(), String> {
             .await
             .map_err(|s| format!("{:?}: {}", s.code(), s.message()))?
             .into_inner();
-        println!("{resp:#?}");
+        print!("{}", summarize(&resp));
         Ok(())
     })
+}
+
+/// A `PlanResponse` in words, every number with its frame.
+fn summarize(r: &crate::service::proto::PlanResponse) -> String {
+    use crate::service::proto;
+    let outcome = proto::Outcome::try_from(r.outcome)
+        .map(|o| o.as_str_name())
+        .unwrap_or("?");
+    let pose = |p: &Option<proto::Pose>| match p {
+        Some(proto::Pose {
+            position: Some(t),
+            orientation: Some(q),
+        }) => format!(
+            "({:+.3}, {:+.3}, {:+.3}) m, orientation (x, y, z, w) ({:+.4}, {:+.4}, {:+.4}, {:+.4})",
+            t.x, t.y, t.z, q.x, q.y, q.z, q.w
+        ),
+        _ => "–".into(),
+    };
+    let mut s = format!("{outcome}: {}\n", r.reason);
+    s += &format!(
+        "  robot {}, request {}, frame {}\n",
+        r.robot_id, r.request_id, r.frame
+    );
+    s += &format!(
+        "  sensor (world_from_sensor): {}\n",
+        pose(&r.world_from_sensor)
+    );
+    if let Some(g) = &r.grasp {
+        s += &format!("  grasp TCP: {}\n", pose(&g.pose));
+        s += &format!("  pre-grasp: {}\n", pose(&g.pre_grasp));
+        s += &format!(
+            "  open to {:.3} m (object {:.3} m wide), δ {:.4} rad, |Z1 − Z2| {:.2} mm, {} alternative(s)\n",
+            g.opening_m,
+            g.object_width_m,
+            g.delta_rad,
+            g.z_diff_m * 1e3,
+            r.alternatives.len()
+        );
+    }
+    if let Some(n) = &r.next_view {
+        s += &format!(
+            "  next view (world_from_sensor): {}\n",
+            pose(&n.sensor_pose)
+        );
+        s += &format!(
+            "  {} rule, trigger {}, α {:.1}°, β {:.1}°, R {:.2} m, {} alternative(s)\n",
+            n.rule,
+            n.trigger,
+            n.alpha_rad.to_degrees(),
+            n.beta_rad.to_degrees(),
+            n.distance_m,
+            n.alternatives.len()
+        );
+    }
+    if let Some(t) = &r.timings {
+        s += &format!(
+            "  server: queue {:.2} ms, decode {:.2} ms, plan {:.2} ms, total {:.2} ms\n",
+            t.queue_ms, t.decode_ms, t.plan_ms, t.total_ms
+        );
+    }
+    s
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -139,7 +139,8 @@ fn bad_inputs_are_refused_with_the_field_named() {
     assert!(!ok && err.contains("teapot"), "{err}");
 }
 
-/// `graspd serve` answers on the port it logs (on stderr), drains and exits 0 on SIGTERM.
+/// `graspd serve` answers on the port it logs (on stderr) and prints (on
+/// stdout), serves `graspd call`, drains and exits 0 on SIGTERM.
 #[test]
 fn serve_exits_cleanly_on_sigterm() {
     use std::io::{BufRead, BufReader};
@@ -179,6 +180,24 @@ fn serve_exits_cleanly_on_sigterm() {
     let (status, _, body) =
         graspd::service::client::http_request(&addr, "GET", "/healthz", &[], b"").unwrap();
     assert_eq!((status, body.as_slice()), (200, b"ok\n".as_slice()));
+    // For scripts, the bound address is also the first line on stdout.
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert_eq!(first.trim_end(), format!("graspd listening on {addr}"));
+    // A call from a "second terminal", over gRPC and over HTTP.
+    let (ok, text, err) = graspd(&["call", "--synthetic", "bottle", "--addr", &addr]);
+    assert!(ok, "{err}");
+    assert!(text.starts_with("OUTCOME_GRASP: "), "{text}");
+    assert!(
+        text.contains("frame world") && text.contains("grasp TCP: ("),
+        "{text}"
+    );
+    let (ok, text, err) = graspd(&["call", "--synthetic", "bottle", "--addr", &addr, "--http"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["outcome"], "grasp");
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

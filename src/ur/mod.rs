@@ -58,7 +58,14 @@ impl Graspd {
             match GrpcClient::connect(format!("http://{addr}")).await {
                 Ok(c) => return Ok(c.max_encoding_message_size(64 << 20)),
                 Err(e) if std::time::Instant::now() > until => {
-                    return Err(format!("graspd at {addr}: {e}"))
+                    // tonic's own message is only "transport error": add the causes.
+                    let mut text = format!("graspd at {addr}: {e}");
+                    let mut cause = std::error::Error::source(&e);
+                    while let Some(c) = cause {
+                        text += &format!(": {c}");
+                        cause = c.source();
+                    }
+                    return Err(text);
                 }
                 Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
             }
