@@ -186,6 +186,17 @@ struct PlanArgs {
 /// Runs the command line; returns the process exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Rust ignores SIGPIPE, so `graspd plan … | head` would panic in println!.
+    // Restore the default (exit quietly) for the printing commands; sockets
+    // are unaffected (std and mio send with MSG_NOSIGNAL), and `serve` keeps
+    // ignoring it all the same.
+    #[cfg(unix)]
+    if !matches!(cli.command, Command::Serve { .. }) {
+        // SAFETY: called before any thread is spawned; SIG_DFL is a valid action.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     let result = match cli.command {
         Command::Plan(args) => run_plan(args),
         Command::Report {
