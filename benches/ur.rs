@@ -57,8 +57,12 @@ fn grasp_ik_three_targets(bencher: Bencher) {
     let robot = RobotProfile::builtin_ur5();
     let chain = robot.chain.as_ref().unwrap();
     let q = world.controller.state().q;
-    let pose = chain.forward(&q) * robot.flange_from_sensor;
-    let plan = planner::plan(&world.capture().unwrap(), &pose, &robot.planner);
+    let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
+    let plan = planner::plan(
+        &world.capture().unwrap(),
+        &world_from_sensor,
+        &robot.planner,
+    );
     let Outcome::Grasp { grasp, .. } = plan.outcome else {
         panic!("the seeded bottle is grasped: {}", plan.reason)
     };

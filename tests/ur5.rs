@@ -209,13 +209,17 @@ fn the_whole_loop_grasps_a_bottle_through_a_real_server() {
     assert!(state.programs[0].contains("a=0.250, v=0.050"));
     // At the grasp joints the TCP (0.15 m along tool0 z) is the planned grasp.
     let chain = world.robot.chain.as_ref().unwrap();
-    let tcp = chain.forward(&m.grasp) * nalgebra::Point3::new(0.0, 0.0, 0.15);
+    let tcp_in_world = chain.forward(&m.grasp) * nalgebra::Point3::new(0.0, 0.0, 0.15);
     let want = nalgebra::Point3::from(grasp.position);
-    assert!((tcp - want).norm() < 1e-4, "TCP {tcp} vs {want}");
+    assert!(
+        (tcp_in_world - want).norm() < 1e-4,
+        "TCP {tcp_in_world} vs {want}"
+    );
     // The server found the sensor pose from the joints the client read over RTDE.
     let v = &session.views[0];
-    let fk = chain.forward(&v.joints) * world.robot.flange_from_sensor;
-    assert!((fk.translation.vector - v.world_from_sensor.translation.vector).norm() < 1e-6);
+    let world_from_sensor = chain.forward(&v.joints) * world.robot.flange_from_sensor;
+    let t = world_from_sensor.translation.vector - v.world_from_sensor.translation.vector;
+    assert!(t.norm() < 1e-6);
     // Every step names its frame.
     assert!(session
         .log

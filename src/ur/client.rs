@@ -307,9 +307,10 @@ fn ik(
         .chain
         .as_ref()
         .ok_or("the robot has no kinematic chain")?;
-    let flange = world_from_tcp * Translation3::new(0.0, 0.0, -tcp_offset_m);
+    let tcp_from_flange = Translation3::new(0.0, 0.0, -tcp_offset_m);
+    let world_from_flange = world_from_tcp * tcp_from_flange;
     let q = chain
-        .inverse(&flange, near, &IkOptions::default())
+        .inverse(&world_from_flange, near, &IkOptions::default())
         .map_err(|e| e.to_string())?;
     q.try_into()
         .map_err(|_| "the reference client drives six-joint arms".to_string())
@@ -322,18 +323,20 @@ pub fn grasp_motion(
     options: &Options,
     current: &[f64; 6],
 ) -> Result<GraspMotion, String> {
-    let pre = grasp.pre_grasp.to_isometry();
-    let at = Pose {
+    let world_from_pregrasp = grasp.pre_grasp.to_isometry();
+    let world_from_tcp = Pose {
         position: grasp.position,
         orientation: grasp.orientation,
     }
     .to_isometry();
-    let lift = Translation3::new(0.0, 0.0, options.lift_m) * at;
+    // Straight up in the base frame: a world-side translation.
+    let world_from_lifted = Translation3::new(0.0, 0.0, options.lift_m) * world_from_tcp;
+    let offset = options.tcp_offset_m;
     let pre_grasp =
-        ik(robot, &pre, options.tcp_offset_m, current).map_err(|e| format!("pre-grasp: {e}"))?;
+        ik(robot, &world_from_pregrasp, offset, current).map_err(|e| format!("pre-grasp: {e}"))?;
     let grasp =
-        ik(robot, &at, options.tcp_offset_m, &pre_grasp).map_err(|e| format!("grasp: {e}"))?;
-    let lift = ik(robot, &lift, options.tcp_offset_m, &grasp).map_err(|e| format!("lift: {e}"))?;
+        ik(robot, &world_from_tcp, offset, &pre_grasp).map_err(|e| format!("grasp: {e}"))?;
+    let lift = ik(robot, &world_from_lifted, offset, &grasp).map_err(|e| format!("lift: {e}"))?;
     Ok(GraspMotion {
         pre_grasp,
         grasp,

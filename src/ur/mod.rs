@@ -196,7 +196,7 @@ impl SimWorld {
     pub fn capture(&self) -> Result<PointCloud, String> {
         let chain = self.robot.chain.as_ref().ok_or("no chain")?;
         let q = self.controller.state().q;
-        let pose = chain.forward(&q) * self.robot.flange_from_sensor;
-        Ok(self.camera.render(&self.scene, &pose))
+        let world_from_sensor = chain.forward(&q) * self.robot.flange_from_sensor;
+        Ok(self.camera.render(&self.scene, &world_from_sensor))
     }
 }

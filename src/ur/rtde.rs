@@ -38,6 +38,7 @@ pub mod kind {
 
 /// What can go wrong talking RTDE; each names what it was doing.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum RtdeError {
     #[error("rtde: {context}: {source}")]
     Io {
