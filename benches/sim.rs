@@ -45,3 +45,19 @@ fn ik_ur5(bencher: Bencher) {
             .map(|q| q[0])
     });
 }
+
+/// Unreachable poses: 1.28 m from the shoulder, outside the chain's reach
+/// bound (refused before any iteration), and 1.0 m, inside the bound but
+/// beyond the arm (every start runs until it stalls).
+#[divan::bench(args = [1.2, 0.95])]
+fn ik_ur5_unreachable(bencher: Bencher, x: f64) {
+    let robot = RobotProfile::builtin_ur5();
+    let chain = robot.chain.unwrap();
+    let target = nalgebra::Isometry3::translation(x, 0.3, 0.4);
+    let start = [0.0, -1.9, 1.9, -1.57, -1.57, 0.0];
+    bencher.bench(|| {
+        chain
+            .inverse(black_box(&target), &start, &IkOptions::default())
+            .is_err()
+    });
+}

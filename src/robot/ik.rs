@@ -45,6 +45,9 @@ impl Default for IkOptions {
     }
 }
 
+/// Iterations without a 0.1 % gain after which a start is abandoned.
+const STALL_ITERATIONS: usize = 25;
+
 /// A moving joint's origin and axis in the base frame, and whether it turns.
 type JointFrame = (Vector3<f64>, Vector3<f64>, bool);
 
@@ -99,14 +102,24 @@ impl Chain {
         let mut q = seed.to_vec();
         let n = q.len();
         let mut best = (q.clone(), f64::INFINITY, f64::INFINITY);
-        for _ in 0..o.max_iterations {
+        // The last iteration that cut the error by at least 0.1 %.
+        let mut last_gain = 0;
+        for it in 0..o.max_iterations {
             let (frames, tip) = self.joint_frames(&q);
             let e = Self::error(&tip, target);
             let (ep, er) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+            if ep + er < (best.1 + best.2) * (1.0 - 1e-3) {
+                last_gain = it;
+            }
             if ep + er < best.1 + best.2 {
                 best = (q.clone(), ep, er);
             }
             if ep <= o.position_tolerance_m && er <= o.angle_tolerance_rad {
+                break;
+            }
+            // Stalled (a pose out of reach, or a limit in the way): the other
+            // starts will do better than more steps from here.
+            if it - last_gain > STALL_ITERATIONS {
                 break;
             }
             // Geometric Jacobian, 6 × n (n ≤ 6 handled by padding with zeros).
@@ -136,6 +149,27 @@ impl Chain {
         best
     }
 
+    /// The first moving joint's origin (base frame; no joint moves it) and
+    /// an upper bound on the tip's distance from it: the lengths of every
+    /// later step, plus each later prismatic joint's longest stroke.
+    fn reach_sphere(&self) -> Option<(Vector3<f64>, f64)> {
+        let first = self.joints.iter().position(|j| j.motion != Motion::Fixed)?;
+        let mut t = self.prefix;
+        for j in &self.joints[..=first] {
+            t *= j.origin;
+        }
+        let mut radius = 0.0;
+        for j in &self.joints[first + 1..] {
+            radius += j.origin.translation.vector.norm();
+        }
+        for j in &self.joints[first..] {
+            if let Motion::Prismatic { .. } = j.motion {
+                radius += j.lower.abs().max(j.upper.abs());
+            }
+        }
+        Some((t.translation.vector, radius))
+    }
+
     /// Joint positions (chain order) that put the tip at `target`
     /// (`base_from_tip`), within limits, nearest to `current`.
     pub fn inverse(
@@ -147,6 +181,18 @@ impl Chain {
         let n = current.len();
         if n == 0 {
             return Err(IkError::NoJoints);
+        }
+        // Beyond the arm's reach whatever the joints: say so at once instead
+        // of running every start to its iteration limit.
+        if let Some((origin, radius)) = self.reach_sphere() {
+            let d = (target.translation.vector - origin).norm();
+            if radius.is_finite() && d > radius + options.position_tolerance_m {
+                return Err(IkError::Unreachable {
+                    position_m: d - radius,
+                    angle_rad: 0.0,
+                    seeds: 0,
+                });
+            }
         }
         // Starts: the current joints, then branch seeds (each joint at ±π/2 steps
         // for the first three, the wrist as is), nearest first.
@@ -230,6 +276,24 @@ mod tests {
             assert!((got.translation.vector - target.translation.vector).norm() < 1e-5);
             assert!(got.rotation.angle_to(&target.rotation) < 1e-5);
         }
+    }
+
+    /// The reach bound never refuses a reachable pose: every FK sample lies inside it.
+    #[test]
+    fn reach_sphere_holds_every_reachable_tip() {
+        let chain = RobotProfile::builtin_ur5().chain.unwrap();
+        let (origin, radius) = chain.reach_sphere().unwrap();
+        assert!((0.9..1.3).contains(&radius), "UR5 reach bound {radius}");
+        let mut rng = SplitMix64::new(5);
+        let mut farthest: f64 = 0.0;
+        for _ in 0..2000 {
+            let q: Vec<f64> = (0..6).map(|_| (rng.unit() * 2.0 - 1.0) * 3.1).collect();
+            let d = (chain.forward(&q).translation.vector - origin).norm();
+            farthest = farthest.max(d);
+        }
+        assert!(farthest <= radius, "{farthest} > {radius}");
+        // Loose (perpendicular offsets count in full) but the right size.
+        assert!(farthest > radius - 0.35, "{farthest} vs {radius}");
     }
 
     #[test]
