@@ -350,3 +350,34 @@ fn bad_options_are_refused_before_anything_moves() {
     assert!(e.contains("--gripper-close"), "{e}");
     assert!(c.state().programs.is_empty());
 }
+
+/// A program that ends with the arm short of its target (a protective stop)
+/// is reported as such at once, not waited on until the motion timeout.
+#[test]
+fn a_protective_stop_is_reported_not_waited_out() {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    world.controller.stop_next_move_at(0.5);
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let mut arm = world.arm().unwrap();
+    let mut log = Log::new(false);
+    let mut capture = |_: &mut Log| world.capture();
+    let mut call = |req| graspd.plan(req);
+    let t = std::time::Instant::now();
+    let e = client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &Options::default(),
+        &mut log,
+    )
+    .err()
+    .expect("the stop is an error");
+    graspd.shutdown().unwrap();
+    assert!(e.contains("stopped before its last target"), "{e}");
+    assert!(
+        t.elapsed() < Duration::from_secs(20),
+        "not the 30 s motion timeout"
+    );
+    assert_eq!(world.controller.state().errors, ["protective stop"]);
+}

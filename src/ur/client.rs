@@ -155,19 +155,31 @@ impl Arm {
                     return Ok(Moved::Yes);
                 };
                 let deadline = Instant::now() + *motion_timeout;
-                let mut timed_out = false;
+                let (mut timed_out, mut played, mut stopped_short) = (false, false, false);
                 let s = rtde
                     .stream_until(|s| {
+                        const PLAYING: u32 = 3;
+                        played |= s.runtime_state == PLAYING;
+                        let still = s.actual_qd.iter().all(|v| v.abs() < 1e-3);
+                        let there = s
+                            .actual_q
+                            .iter()
+                            .zip(&target)
+                            .all(|(a, b)| (a - b).abs() < 2e-3);
+                        // The program ran and ended with the arm standing
+                        // elsewhere: a protective stop, or a stop from the pendant.
+                        stopped_short = played && s.runtime_state != PLAYING && still && !there;
                         timed_out = Instant::now() > deadline;
-                        timed_out
-                            || (s.runtime_state != 3
-                                && s.actual_qd.iter().all(|v| v.abs() < 1e-3)
-                                && s.actual_q
-                                    .iter()
-                                    .zip(&target)
-                                    .all(|(a, b)| (a - b).abs() < 2e-3))
+                        timed_out || stopped_short || (s.runtime_state != PLAYING && still && there)
                     })
                     .map_err(|e| e.to_string())?;
+                if stopped_short {
+                    return Err(format!(
+                        "`{name}` stopped before its last target, at joints {} (target {}): a protective stop or a stop from the pendant? Check the robot before running again",
+                        fmt_q(&s.actual_q),
+                        fmt_q(&target)
+                    ));
+                }
                 if timed_out {
                     return Err(format!(
                         "`{name}` did not reach its last target within {:.0} s (joints {})",

@@ -34,6 +34,9 @@ pub struct ArmState {
     pub other_lines: Vec<String>,
     /// A program it could not run, and why.
     pub errors: Vec<String>,
+    /// Fault injection for tests: the next move stops (as a protective stop
+    /// would) this far along, 0–1, and the rest of the program is dropped.
+    pub stop_next_move_at: Option<f64>,
 }
 
 /// The simulated controller; stops its threads when dropped.
@@ -60,6 +63,7 @@ impl SimController {
             programs: Vec::new(),
             other_lines: Vec::new(),
             errors: Vec::new(),
+            stop_next_move_at: None,
         }));
         let stop = Arc::new(AtomicBool::new(false));
         let rtde_l = TcpListener::bind("127.0.0.1:0")?;
@@ -84,6 +88,11 @@ impl SimController {
     /// A snapshot of the arm (the simulator's ground truth).
     pub fn state(&self) -> ArmState {
         self.state.lock().unwrap().clone()
+    }
+
+    /// Makes the next move stop `fraction` of the way (a protective stop).
+    pub fn stop_next_move_at(&self, fraction: f64) {
+        self.state.lock().unwrap().stop_next_move_at = Some(fraction.clamp(0.0, 1.0));
     }
 }
 
@@ -307,7 +316,10 @@ fn secondary_session(mut s: TcpStream, state: Shared, stop: Arc<AtomicBool>) {
         }
     };
     for target in targets {
-        let from = state.lock().unwrap().q;
+        let (from, stop_at) = {
+            let mut a = state.lock().unwrap();
+            (a.q, a.stop_next_move_at.take())
+        };
         let span = from
             .iter()
             .zip(&target)
@@ -316,7 +328,7 @@ fn secondary_session(mut s: TcpStream, state: Shared, stop: Arc<AtomicBool>) {
         let duration = span / SimController::speed();
         let t0 = Instant::now();
         loop {
-            let f = (t0.elapsed().as_secs_f64() / duration.max(1e-9)).min(1.0);
+            let f = (t0.elapsed().as_secs_f64() / duration.max(1e-9)).min(stop_at.unwrap_or(1.0));
             {
                 let mut a = state.lock().unwrap();
                 for i in 0..6 {
@@ -328,10 +340,16 @@ fn secondary_session(mut s: TcpStream, state: Shared, stop: Arc<AtomicBool>) {
                     };
                 }
             }
-            if f >= 1.0 || stop.load(Ordering::SeqCst) {
+            if f >= stop_at.unwrap_or(1.0) || stop.load(Ordering::SeqCst) {
                 break;
             }
             std::thread::sleep(Duration::from_millis(2));
+        }
+        if stop_at.is_some() {
+            let mut a = state.lock().unwrap();
+            a.qd = [0.0; 6];
+            a.errors.push("protective stop".into());
+            break;
         }
     }
     state.lock().unwrap().runtime_state = 2;
