@@ -371,8 +371,7 @@ fn a_protective_stop_is_reported_not_waited_out() {
         &Options::default(),
         &mut log,
     )
-    .err()
-    .expect("the stop is an error");
+    .expect_err("the stop is an error");
     graspd.shutdown().unwrap();
     assert!(e.contains("stopped before its last target"), "{e}");
     assert!(
