@@ -380,3 +380,35 @@ fn a_protective_stop_is_reported_not_waited_out() {
     );
     assert_eq!(world.controller.state().errors, ["protective stop"]);
 }
+
+/// A controller that drops programs (e-Series in local mode, robot off) is
+/// reported within seconds with what to check, not waited on until the timeout.
+#[test]
+fn a_program_the_controller_ignores_is_reported() {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    world.controller.ignore_programs();
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let mut arm = world.arm().unwrap();
+    let mut capture = |_: &mut Log| world.capture();
+    let mut call = |req| graspd.plan(req);
+    let t = std::time::Instant::now();
+    let e = client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &Options::default(),
+        &mut Log::new(false),
+    )
+    .expect_err("an ignored program is an error");
+    graspd.shutdown().unwrap();
+    assert!(
+        e.contains("did not start") && e.contains("Remote Control"),
+        "{e}"
+    );
+    assert!(
+        t.elapsed() < Duration::from_secs(20),
+        "not the 30 s motion timeout"
+    );
+    assert_eq!(world.controller.state().errors, ["program ignored"]);
+}

@@ -70,6 +70,9 @@ pub enum Arm {
     Fixed([f64; 6]),
 }
 
+/// How long a sent program may take to start playing.
+const START_TIMEOUT: Duration = Duration::from_secs(3);
+
 /// Whether a program moved the arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Moved {
@@ -154,8 +157,10 @@ impl Arm {
                 let Some(target) = last else {
                     return Ok(Moved::Yes);
                 };
-                let deadline = Instant::now() + *motion_timeout;
+                let sent = Instant::now();
+                let deadline = sent + *motion_timeout;
                 let (mut timed_out, mut played, mut stopped_short) = (false, false, false);
+                let mut not_started = false;
                 let s = rtde
                     .stream_until(|s| {
                         const PLAYING: u32 = 3;
@@ -169,10 +174,22 @@ impl Arm {
                         // The program ran and ended with the arm standing
                         // elsewhere: a protective stop, or a stop from the pendant.
                         stopped_short = played && s.runtime_state != PLAYING && still && !there;
+                        // Never played and the arm still: the controller
+                        // dropped the program (local mode, robot not running).
+                        not_started = !played && still && !there && sent.elapsed() > START_TIMEOUT;
                         timed_out = Instant::now() > deadline;
-                        timed_out || stopped_short || (s.runtime_state != PLAYING && still && there)
+                        timed_out
+                            || stopped_short
+                            || not_started
+                            || (s.runtime_state != PLAYING && still && there)
                     })
                     .map_err(|e| e.to_string())?;
+                if not_started {
+                    return Err(format!(
+                        "`{name}` did not start within {:.0} s: the controller at {secondary} ignored the program. Is the robot powered on with brakes released, and (e-Series) in Remote Control mode?",
+                        START_TIMEOUT.as_secs_f64()
+                    ));
+                }
                 if stopped_short {
                     return Err(format!(
                         "`{name}` stopped before its last target, at joints {} (target {}): a protective stop or a stop from the pendant? Check the robot before running again",

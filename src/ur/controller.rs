@@ -37,6 +37,9 @@ pub struct ArmState {
     /// Fault injection for tests: the next move stops (as a protective stop
     /// would) this far along, 0–1, and the rest of the program is dropped.
     pub stop_next_move_at: Option<f64>,
+    /// Fault injection for tests: drop every program unrun, as a controller
+    /// in local mode (or powered off) does.
+    pub ignore_programs: bool,
 }
 
 /// The simulated controller; stops its threads when dropped.
@@ -64,6 +67,7 @@ impl SimController {
             other_lines: Vec::new(),
             errors: Vec::new(),
             stop_next_move_at: None,
+            ignore_programs: false,
         }));
         let stop = Arc::new(AtomicBool::new(false));
         let rtde_l = TcpListener::bind("127.0.0.1:0")?;
@@ -88,6 +92,11 @@ impl SimController {
     /// A snapshot of the arm (the simulator's ground truth).
     pub fn state(&self) -> ArmState {
         self.state.lock().unwrap().clone()
+    }
+
+    /// Drops every program from now on (a controller in local mode).
+    pub fn ignore_programs(&self) {
+        self.state.lock().unwrap().ignore_programs = true;
     }
 
     /// Makes the next move stop `fraction` of the way (a protective stop).
@@ -302,6 +311,10 @@ fn secondary_session(mut s: TcpStream, state: Shared, stop: Arc<AtomicBool>) {
     let parsed = script::parse_moves(&program);
     let targets = {
         let mut a = state.lock().unwrap();
+        if a.ignore_programs {
+            a.errors.push("program ignored".into());
+            return;
+        }
         a.programs.push(program);
         match parsed {
             Ok((moves, other)) => {
