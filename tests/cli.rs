@@ -358,3 +358,27 @@ fn ur5_client_drives_a_controller_only_with_execute() {
     assert_eq!(state.programs.len(), 1);
     assert!(state.programs[0].starts_with("def graspd_grasp():"));
 }
+
+/// The client takes its robot profile from the service configuration the
+/// server runs with, and refuses profiles it cannot drive, naming the id.
+#[test]
+fn ur5_client_uses_the_service_configuration() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/graspd.toml");
+    let (ok, text, err) = graspd(&[
+        "ur5", "--config", config, "--seed", "3", "--object", "bottle",
+    ]);
+    assert!(ok, "{err}");
+    assert!(text.contains("done: grasped and lifted"), "{text}");
+    let (ok, _, err) = graspd(&["ur5", "--config", config, "--robot-id", "fixed-camera"]);
+    assert!(!ok);
+    assert!(
+        err.contains("\"fixed-camera\": the profile has no URDF"),
+        "{err}"
+    );
+    let (ok, _, err) = graspd(&["ur5", "--robot-id", "ur10"]);
+    assert!(!ok);
+    assert!(
+        err.contains("--robot-id \"ur10\": no such robot profile"),
+        "{err}"
+    );
+}

@@ -241,7 +241,8 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
         y: 0.065,
         z: 0.20,
     };
-    let world = SimWorld::new("box", &shape, [0.5, 0.05], 25f64.to_radians()).unwrap();
+    let robot = graspd::robot::RobotProfile::builtin_ur5();
+    let world = SimWorld::new("box", &shape, [0.5, 0.05], 25f64.to_radians(), robot).unwrap();
     let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
     let session = run_sim(&world, &mut graspd, &Options::default());
     graspd.shutdown().unwrap();

@@ -16,7 +16,6 @@ use super::script::Limits;
 use super::{rtde, Graspd, SimWorld};
 use crate::cloud::PointCloud;
 use crate::planner::Outcome;
-use crate::robot::RobotProfile;
 use crate::service::client::Encoding;
 use crate::service::ServiceConfig;
 
@@ -28,6 +27,11 @@ pub struct Ur5Args {
     /// Robot profile id on the server.
     #[arg(long, default_value = "ur5")]
     robot_id: String,
+    /// The service configuration graspd runs with (TOML): the client takes
+    /// the `--robot-id` profile from it (URDF, hand–eye, gripper), and an
+    /// in-process graspd runs with it. Default: the built-in UR5.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Simulator: built-in object (bottle, cup, box, can, spray, beer, mayo) or a mesh path.
     #[arg(long)]
     object: Option<String>,
@@ -150,16 +154,41 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         encoding,
     };
     options.validate()?;
+    let config = ServiceConfig::load(a.config.as_deref())?;
+    let robot = config
+        .profiles()?
+        .into_iter()
+        .find(|p| p.id == a.robot_id)
+        .ok_or_else(|| {
+            format!(
+                "--robot-id {:?}: no such robot profile in the configuration",
+                a.robot_id
+            )
+        })?;
+    match robot.chain.as_ref().map(|c| c.joint_names().count()) {
+        Some(6) => {}
+        Some(n) => {
+            return Err(format!(
+                "--robot-id {:?}: {n} joints; the reference client drives six-joint arms",
+                a.robot_id
+            ))
+        }
+        None => {
+            return Err(format!(
+                "--robot-id {:?}: the profile has no URDF, so there is no arm to move",
+                a.robot_id
+            ))
+        }
+    }
     let mut graspd = match &a.addr {
         Some(addr) => Graspd::connect(addr)?,
-        None => Graspd::in_process(ServiceConfig::default())?,
+        None => Graspd::in_process(config)?,
     };
     println!(
         "graspd at {}{}; frames: base = the UR base frame (graspd's world), joint space in rad, views in the camera's optical frame",
         graspd.addr,
         if a.addr.is_none() { " (in-process)" } else { "" }
     );
-    let robot = RobotProfile::builtin_ur5();
     let mut log = Log::new(true);
     let session = if let Some(host) = &a.robot_host {
         let timeout = Duration::from_secs(5);
@@ -221,7 +250,7 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
             &mut log,
         )?
     } else {
-        let world = SimWorld::seeded(a.seed, a.object.as_deref())?;
+        let world = SimWorld::seeded_with(a.seed, a.object.as_deref(), robot)?;
         println!(
             "simulator: {} at ({:.3}, {:.3}) m (base frame), seed {}; simulated controller RTDE {}, secondary {}",
             world.name, world.xy[0], world.xy[1], a.seed, world.controller.rtde_addr, world.controller.secondary_addr

@@ -148,20 +148,35 @@ impl SimWorld {
     /// drawn from the seed even when it is given, so `--seed S --object O`
     /// replays the scene `--seed S` picked O for.
     pub fn seeded(seed: u64, object: Option<&str>) -> Result<Self, String> {
+        Self::seeded_with(seed, object, RobotProfile::builtin_ur5())
+    }
+
+    /// [`SimWorld::seeded`] with another six-joint robot profile (its URDF,
+    /// hand–eye transform and gripper).
+    pub fn seeded_with(
+        seed: u64,
+        object: Option<&str>,
+        robot: RobotProfile,
+    ) -> Result<Self, String> {
         let mut rng = crate::planner::geom::SplitMix64::new(seed);
         let drawn = Shape::BUILTIN[rng.below(Shape::BUILTIN.len())];
         let name = object.unwrap_or(drawn).to_string();
         let shape = Shape::load(&name).map_err(|e| format!("--object: {e}"))?;
         let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
         let yaw = rng.unit() * std::f64::consts::TAU;
-        Self::new(&name, &shape, xy, yaw)
+        Self::new(&name, &shape, xy, yaw, robot)
     }
 
     /// `shape` standing at `xy` (base frame) turned by `yaw`; the arm at a
     /// reachable first view.
-    pub fn new(name: &str, shape: &Shape, xy: [f64; 2], yaw: f64) -> Result<Self, String> {
+    pub fn new(
+        name: &str,
+        shape: &Shape,
+        xy: [f64; 2],
+        yaw: f64,
+        robot: RobotProfile,
+    ) -> Result<Self, String> {
         let scene = Scene::tabletop_at(shape, xy, yaw);
-        let robot = RobotProfile::builtin_ur5();
         let target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
         let (_, q0) = reachable_first_view(&robot, &target)?;
         let q0: [f64; 6] = q0
