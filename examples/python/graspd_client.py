@@ -151,6 +151,9 @@ def describe(resp):
         p = n.sensor_pose.position
         print(f"  look next from ({p.x:+.3f}, {p.y:+.3f}, {p.z:+.3f}) m "
               f"({n.rule} rule, triggered by {n.trigger})")
+        for a in n.alternatives:  # the same view from the plane's other side
+            q = a.position
+            print(f"  or, if the arm cannot reach that, from ({q.x:+.3f}, {q.y:+.3f}, {q.z:+.3f}) m")
     t = resp.timings
     print(f"  server: queue {t.queue_ms:.2f} ms, decode {t.decode_ms:.2f} ms, "
           f"plan {t.plan_ms:.2f} ms")
