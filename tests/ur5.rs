@@ -413,3 +413,67 @@ fn a_program_the_controller_ignores_is_reported() {
     );
     assert_eq!(world.controller.state().errors, ["program ignored"]);
 }
+
+/// The table check: a posture with the elbow 0.19 m below the table (a real
+/// IK branch for a low grasp, reached before the check existed) is refused,
+/// naming the move; the same path over a lower table passes.
+#[test]
+fn moves_into_the_table_are_refused() {
+    let robot = graspd::robot::RobotProfile::builtin_ur5();
+    let from = [-0.851, -2.646, 0.736, 0.213, -2.348, 1.393];
+    let elbow_down = [-0.343, -3.852, 2.077, 1.541, -2.751, 2.924];
+    let steps = [script::Step::MoveJ(elbow_down)];
+    let table = [0.0, 0.0, 1.0, 0.0];
+    let e = client::check_clearance(&robot, &from, &steps, &table, 0.15, 0.01).unwrap_err();
+    assert!(e.contains("move 1 (movej) would take a link to "), "{e}");
+    // Standing in that posture: the elbow itself, 0.19 m under the table.
+    let e = client::check_clearance(&robot, &elbow_down, &steps, &table, 0.15, 0.01).unwrap_err();
+    assert!(
+        e.contains("a link to -0.188 m") && e.contains("at 0 %"),
+        "{e}"
+    );
+    let low_table = [0.0, 0.0, 1.0, -0.5];
+    client::check_clearance(&robot, &from, &steps, &low_table, 0.15, 0.01).unwrap();
+    // A movej whose ends are clear but whose middle dips is caught by sampling.
+    let up = [0.0, -1.57, 0.0, -1.57, 0.0, 0.0];
+    let e = client::check_clearance(
+        &robot,
+        &up,
+        &[script::Step::MoveJ([0.0, -1.57, 3.1, -1.57, 0.0, 0.0])],
+        &[0.0, 0.0, 1.0, 0.3],
+        0.15,
+        0.01,
+    );
+    assert!(e.is_err(), "the forearm swings down through z = 0.3");
+}
+
+/// With the table plane the server reports moved up to where no program can
+/// clear it, the client refuses the grasp and sends nothing.
+#[test]
+fn a_grasp_that_cannot_clear_the_table_is_not_sent() {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let mut arm = world.arm().unwrap();
+    let mut capture = |_: &mut Log| world.capture();
+    let mut call = |req| {
+        let mut resp = graspd.plan(req)?;
+        assert_eq!(resp.table_plane.len(), 4, "the server reports the table");
+        assert!((resp.table_plane[2] - 1.0).abs() < 1e-3 && resp.table_plane[3].abs() < 0.005);
+        resp.table_plane[3] = 0.12; // 12 cm up: through the bottle's middle
+        Ok(resp)
+    };
+    let session = client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &Options::default(),
+        &mut Log::new(false),
+    )
+    .unwrap();
+    graspd.shutdown().unwrap();
+    let why = session.stop.unwrap();
+    assert!(why.starts_with("grasp refused: move"), "{why}");
+    assert!(!session.grasped);
+    assert!(world.controller.state().programs.is_empty());
+}

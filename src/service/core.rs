@@ -527,6 +527,13 @@ impl From<&PlanReply> for proto::PlanResponse {
             grasp: g,
             alternatives,
             next_view,
+            table_plane: r
+                .plan
+                .object
+                .as_ref()
+                .and_then(|o| o.table_plane)
+                .map(|p| p.to_vec())
+                .unwrap_or_default(),
             object_pose: r.plan.object.as_ref().map(|o| {
                 pose_msg(
                     &o.world_from_object.position,

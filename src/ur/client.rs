@@ -238,6 +238,9 @@ pub struct Options {
     pub tcp_offset_m: f64,
     /// How far to lift after closing, along the base z [m].
     pub lift_m: f64,
+    /// How far above the table plane every link past the shoulder, the
+    /// flange and the TCP must stay along each move [m].
+    pub table_clearance_m: f64,
     /// URScript lines that open and close the gripper.
     pub gripper_open: String,
     pub gripper_close: String,
@@ -254,6 +257,7 @@ impl Default for Options {
             limits: Limits::default(),
             tcp_offset_m: 0.15,
             lift_m: 0.10,
+            table_clearance_m: 0.01,
             gripper_open: "set_tool_digital_out(0, False)".into(),
             gripper_close: "set_tool_digital_out(0, True)".into(),
             encoding: None,
@@ -271,6 +275,12 @@ impl Options {
             return Err(format!(
                 "--tcp-offset-m {}: must be 0 to 0.5 m",
                 self.tcp_offset_m
+            ));
+        }
+        if !(0.0..=0.2).contains(&self.table_clearance_m) {
+            return Err(format!(
+                "--table-clearance-m {}: must be 0 to 0.2 m",
+                self.table_clearance_m
             ));
         }
         if !(0.0..=0.3).contains(&self.lift_m) {
@@ -352,12 +362,39 @@ pub fn grasp_motion(
     options: &Options,
     current: &[f64; 6],
 ) -> Result<GraspMotion, String> {
-    let world_from_pregrasp = grasp.pre_grasp.to_isometry();
-    let world_from_tcp = Pose {
-        position: grasp.position,
-        orientation: grasp.orientation,
+    grasp_motion_turned(robot, grasp, options, current, false)
+}
+
+/// The hand turned half a turn about its approach axis: the same grasp for
+/// a two-finger gripper (the pads swap), with the wrist on the other side.
+fn half_turned(world_from_hand: Isometry3<f64>, turned: bool) -> Isometry3<f64> {
+    if turned {
+        let half = nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::z_axis(),
+            std::f64::consts::PI,
+        );
+        world_from_hand * half
+    } else {
+        world_from_hand
     }
-    .to_isometry();
+}
+
+fn grasp_motion_turned(
+    robot: &RobotProfile,
+    grasp: &Grasp,
+    options: &Options,
+    current: &[f64; 6],
+    turned: bool,
+) -> Result<GraspMotion, String> {
+    let world_from_pregrasp = half_turned(grasp.pre_grasp.to_isometry(), turned);
+    let world_from_tcp = half_turned(
+        Pose {
+            position: grasp.position,
+            orientation: grasp.orientation,
+        }
+        .to_isometry(),
+        turned,
+    );
     // Straight up in the base frame: a world-side translation.
     let world_from_lifted = Translation3::new(0.0, 0.0, options.lift_m) * world_from_tcp;
     let offset = options.tcp_offset_m;
@@ -371,6 +408,137 @@ pub fn grasp_motion(
         grasp,
         lift,
     })
+}
+
+/// Checks a program's path against the table plane `[nx, ny, nz, d]` (n·p =
+/// d, n up, base frame): every joint origin past the shoulder (the first two
+/// only turn where the arm is mounted), the flange and the TCP must stay
+/// `clearance_m` above it. Each move is sampled in joint space from the joints
+/// before it — exactly how `movej` interpolates; for `movel` the tool's
+/// straight line is covered by its ends (a segment between two points above a
+/// plane stays above it) and the other links are approximated.
+pub fn check_clearance(
+    robot: &RobotProfile,
+    from: &[f64; 6],
+    steps: &[Step],
+    table_plane: &[f64; 4],
+    tcp_offset_m: f64,
+    clearance_m: f64,
+) -> Result<(), String> {
+    let chain = robot
+        .chain
+        .as_ref()
+        .ok_or("the robot has no kinematic chain")?;
+    let mounted = chain
+        .joints
+        .iter()
+        .enumerate()
+        .filter(|(_, j)| j.motion != crate::robot::Motion::Fixed)
+        .nth(1)
+        .map_or(0, |(k, _)| k + 1);
+    let [nx, ny, nz, d] = *table_plane;
+    let height = |p: &nalgebra::Point3<f64>| nx * p.x + ny * p.y + nz * p.z - d;
+    let mut q0 = *from;
+    let moves = steps.iter().filter_map(|s| match s {
+        Step::MoveJ(q) => Some(("movej", q)),
+        Step::MoveL(q) => Some(("movel", q)),
+        _ => None,
+    });
+    for (k, (kind, q1)) in moves.enumerate() {
+        const SAMPLES: usize = 24;
+        for i in 0..=SAMPLES {
+            let f = i as f64 / SAMPLES as f64;
+            let q: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| a + f * (b - a)).collect();
+            let mut points = chain.origins(&q).split_off(mounted);
+            let tcp = chain.forward(&q) * nalgebra::Point3::new(0.0, 0.0, tcp_offset_m);
+            points.push(tcp);
+            for (n, p) in points.iter().enumerate() {
+                let h = height(p);
+                if h < clearance_m {
+                    let what = if n + 1 == points.len() {
+                        "the TCP"
+                    } else {
+                        "a link"
+                    };
+                    return Err(format!(
+                        "move {} ({kind}) would take {what} to {:.3} m from the table plane at {:.0} % of the way (clearance {clearance_m:.3} m): not sent",
+                        k + 1,
+                        h,
+                        f * 100.0
+                    ));
+                }
+            }
+        }
+        q0 = *q1;
+    }
+    Ok(())
+}
+
+/// When a direct move to the pre-grasp would dip into the table: go this far
+/// above it first, then down in a straight line [m].
+const APPROACH_FROM_ABOVE_M: f64 = 0.15;
+
+/// IK seeds: the current joints, then elbow-up postures of a UR arm at the
+/// current base angle — `Chain::inverse` returns the solution nearest its
+/// seed, so each seed picks a branch.
+fn seeds(current: &[f64; 6]) -> Vec<[f64; 6]> {
+    let (pan, tool) = (current[0], current[5]);
+    let mut out = vec![*current];
+    for (lift, elbow, wrist) in [
+        (-1.6, 1.9, -1.9),
+        (-1.0, 1.6, -2.2),
+        (-0.6, 1.0, -2.0),
+        (-1.3, 2.3, -2.6),
+    ] {
+        out.push([pan, lift, elbow, wrist, -1.57, tool]);
+    }
+    out
+}
+
+/// Checks a program from the given joints against an optional table plane.
+type ClearOf<'a> = dyn Fn(&Option<[f64; 4]>, &[f64; 6], &[Step]) -> Result<(), String> + 'a;
+
+/// The first program, over the IK seeds, whose moves stay clear of the
+/// table (the first that builds when no table is known); else the first
+/// reason.
+fn clear_program<T>(
+    current: &[f64; 6],
+    table_plane: &Option<[f64; 4]>,
+    build: impl Fn(&[f64; 6]) -> Result<(T, Vec<Step>), String>,
+    clear_of: &ClearOf<'_>,
+) -> Result<(T, Vec<Step>), String> {
+    let mut first_error = None;
+    for seed in seeds(current) {
+        let checked = build(&seed).and_then(|(found, steps)| {
+            clear_of(table_plane, current, &steps)?;
+            Ok((found, steps))
+        });
+        match checked {
+            Ok(program) => return Ok(program),
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+        if table_plane.is_none() {
+            break;
+        }
+    }
+    Err(first_error.unwrap_or_else(|| "no program".into()))
+}
+
+/// How a program was checked, for the log.
+fn clearance_note(table_plane: &Option<[f64; 4]>, steps: &[Step], options: &Options) -> String {
+    let moves = steps
+        .iter()
+        .filter(|s| matches!(s, Step::MoveJ(_) | Step::MoveL(_)))
+        .count();
+    match table_plane {
+        Some(_) => format!(
+            "; {moves} move(s) clear the table by ≥ {:.3} m",
+            options.table_clearance_m
+        ),
+        None => "; no table seen, path not checked".into(),
+    }
 }
 
 /// The request for one view, in the chosen (or the smallest 1 mm) encoding.
@@ -434,6 +602,18 @@ pub fn run(
         .joint_names()
         .map(String::from)
         .collect();
+    let mut table_plane: Option<[f64; 4]> = None;
+    let clear_of = |plane: &Option<[f64; 4]>, from: &[f64; 6], steps: &[Step]| match plane {
+        Some(p) => check_clearance(
+            robot,
+            from,
+            steps,
+            p,
+            options.tcp_offset_m,
+            options.table_clearance_m,
+        ),
+        None => Ok(()),
+    };
     let mut session = Session {
         views: Vec::new(),
         answer: None,
@@ -473,6 +653,10 @@ pub fn run(
         let bytes = client::body_bytes(&req);
         let t = Instant::now();
         let resp = plan(req)?;
+        // The table stays where it is between views: keep the last one seen.
+        if let Ok(plane) = <[f64; 4]>::try_from(resp.table_plane.as_slice()) {
+            table_plane = Some(plane);
+        }
         let round_trip_ms = t.elapsed().as_secs_f64() * 1e3;
         let answer = client::answer_from_response(&resp)?;
         let timings = resp.timings.unwrap_or_default();
@@ -526,32 +710,65 @@ pub fn run(
                         grasp.opening_m
                     ),
                 );
-                let motion = match grasp_motion(robot, grasp, options, &joints) {
-                    Ok(m) => m,
-                    Err(e) => {
-                        let why = format!("grasp out of the arm's reach ({e})");
-                        return finish(session, log, Some(why));
+                // Straight to the pre-grasp; else first to a point above it
+                // and down in a line (a joint-space swing may dip the tool).
+                let program = |seed: &[f64; 6], turned: bool, raise_m: f64| {
+                    let m = grasp_motion_turned(robot, grasp, options, seed, turned)?;
+                    let mut steps = vec![Step::Raw(options.gripper_open.clone())];
+                    if raise_m > 0.0 {
+                        let above = Translation3::new(0.0, 0.0, raise_m)
+                            * half_turned(grasp.pre_grasp.to_isometry(), turned);
+                        let q = ik(robot, &above, options.tcp_offset_m, &m.pre_grasp)
+                            .map_err(|e| format!("above the pre-grasp: {e}"))?;
+                        steps.push(Step::MoveJ(q));
+                        steps.push(Step::MoveL(m.pre_grasp));
+                    } else {
+                        steps.push(Step::MoveJ(m.pre_grasp));
                     }
+                    steps.extend([
+                        Step::MoveL(m.grasp),
+                        Step::Raw(options.gripper_close.clone()),
+                        Step::Sleep(0.5),
+                        Step::MoveL(m.lift),
+                    ]);
+                    Ok((m, steps))
+                };
+                let mut found = Err(String::new());
+                'search: for raise_m in [0.0, APPROACH_FROM_ABOVE_M] {
+                    for turned in [false, true] {
+                        let tried = clear_program(
+                            &joints,
+                            &table_plane,
+                            |s| program(s, turned, raise_m),
+                            &clear_of,
+                        );
+                        match tried {
+                            Ok(p) => {
+                                found = Ok(p);
+                                break 'search;
+                            }
+                            // Report the plainest attempt's reason.
+                            Err(e) if found.as_ref().is_err_and(|f| f.is_empty()) => found = Err(e),
+                            Err(_) => {}
+                        }
+                    }
+                }
+                let (motion, steps) = match found {
+                    Ok(found) => found,
+                    Err(e) => return finish(session, log, Some(format!("grasp refused: {e}"))),
                 };
                 log.step(
                     "ik",
                     "joint space, rad",
                     format!(
-                        "pre-grasp {}, grasp {}, lift {} (TCP {:.3} m along tool0 z)",
+                        "pre-grasp {}, grasp {}, lift {} (TCP {:.3} m along tool0 z){}",
                         fmt_q(&motion.pre_grasp),
                         fmt_q(&motion.grasp),
                         fmt_q(&motion.lift),
-                        options.tcp_offset_m
+                        options.tcp_offset_m,
+                        clearance_note(&table_plane, &steps, options)
                     ),
                 );
-                let steps = [
-                    Step::Raw(options.gripper_open.clone()),
-                    Step::MoveJ(motion.pre_grasp),
-                    Step::MoveL(motion.grasp),
-                    Step::Raw(options.gripper_close.clone()),
-                    Step::Sleep(0.5),
-                    Step::MoveL(motion.lift),
-                ];
                 session.motion = Some(motion);
                 let moved = arm.run("graspd_grasp", &steps, &options.limits, log)?;
                 session.grasped = moved == Moved::Yes;
@@ -574,34 +791,40 @@ pub fn run(
                         next_view.trigger.as_str()
                     ),
                 );
-                let q = match reach_view(robot, next_view, &joints) {
-                    Ok((q, 0)) => q,
-                    Ok((q, k)) => {
-                        let alt = &next_view.alternatives[k - 1];
-                        log.step(
-                            "next",
-                            "base",
-                            format!(
-                                "out of reach; alternative {k} (the plane's other side) from {}",
-                                fmt_p(&alt.position)
-                            ),
-                        );
-                        q
-                    }
-                    Err(e) => {
-                        return finish(session, log, Some(format!("next view unreachable: {e}")))
-                    }
+                let program = |seed: &[f64; 6]| {
+                    let (q, k) = reach_view(robot, next_view, seed)
+                        .map_err(|e| format!("next view unreachable: {e}"))?;
+                    let q: [f64; 6] = q
+                        .try_into()
+                        .map_err(|_| "six joints expected".to_string())?;
+                    Ok(((q, k), vec![Step::MoveJ(q)]))
                 };
-                let q: [f64; 6] = q
-                    .try_into()
-                    .map_err(|_| "six joints expected".to_string())?;
+                let ((q, k), steps) = match clear_program(&joints, &table_plane, program, &clear_of)
+                {
+                    Ok(found) => found,
+                    Err(e) => return finish(session, log, Some(e)),
+                };
+                if k > 0 {
+                    let alt = &next_view.alternatives[k - 1];
+                    log.step(
+                        "next",
+                        "base",
+                        format!(
+                            "out of reach; alternative {k} (the plane's other side) from {}",
+                            fmt_p(&alt.position)
+                        ),
+                    );
+                }
                 log.step(
                     "ik",
                     "joint space, rad",
-                    format!("next view at {}", fmt_q(&q)),
+                    format!(
+                        "next view at {}{}",
+                        fmt_q(&q),
+                        clearance_note(&table_plane, &steps, options)
+                    ),
                 );
-                if arm.run("graspd_view", &[Step::MoveJ(q)], &options.limits, log)? == Moved::DryRun
-                {
+                if arm.run("graspd_view", &steps, &options.limits, log)? == Moved::DryRun {
                     let why =
                         "dry run: the move to the next view was printed, not executed".to_string();
                     return finish(session, log, Some(why));

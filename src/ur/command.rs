@@ -79,6 +79,10 @@ pub struct Ur5Args {
     /// Lift after closing, along base z [m].
     #[arg(long, default_value_t = Options::default().lift_m)]
     lift_m: f64,
+    /// Every link past the shoulder, the flange and the TCP stay this far
+    /// above the table plane graspd found, along every move [m].
+    #[arg(long, default_value_t = Options::default().table_clearance_m)]
+    table_clearance_m: f64,
     /// URScript line that opens the gripper.
     #[arg(long, default_value_t = Options::default().gripper_open)]
     gripper_open: String,
@@ -149,6 +153,7 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         },
         tcp_offset_m: a.tcp_offset_m,
         lift_m: a.lift_m,
+        table_clearance_m: a.table_clearance_m,
         gripper_open: a.gripper_open.clone(),
         gripper_close: a.gripper_close.clone(),
         encoding,
