@@ -69,3 +69,34 @@ fn grasp_ik_three_targets(bencher: Bencher) {
     let options = Options::default();
     bencher.bench_local(|| grasp_motion(&robot, black_box(&grasp), &options, &q).unwrap());
 }
+
+/// The table check of a grasp program (three moves, 25 samples each, every
+/// link origin past the shoulder and the TCP).
+#[divan::bench]
+fn table_check_grasp_program(bencher: Bencher) {
+    use graspd::ur::script::Step;
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let robot = RobotProfile::builtin_ur5();
+    let chain = robot.chain.as_ref().unwrap();
+    let q = world.controller.state().q;
+    let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
+    let plan = planner::plan(
+        &world.capture().unwrap(),
+        &world_from_sensor,
+        &robot.planner,
+    );
+    let Outcome::Grasp { grasp, .. } = plan.outcome else {
+        panic!("the seeded bottle is grasped: {}", plan.reason)
+    };
+    let m = grasp_motion(&robot, &grasp, &Options::default(), &q).unwrap();
+    let steps = [
+        Step::MoveJ(m.pre_grasp),
+        Step::MoveL(m.grasp),
+        Step::MoveL(m.lift),
+    ];
+    let table = [0.0, 0.0, 1.0, -0.5];
+    bencher.bench_local(|| {
+        graspd::ur::client::check_clearance(&robot, &q, black_box(&steps), &table, 0.15, 0.01)
+            .unwrap()
+    });
+}
