@@ -541,6 +541,100 @@ fn clearance_note(table_plane: &Option<[f64; 4]>, steps: &[Step], options: &Opti
     }
 }
 
+/// The table check with `options`' TCP and clearance; no table, no check.
+fn clear_of_table<'a>(robot: &'a RobotProfile, options: &'a Options) -> Box<ClearOf<'a>> {
+    Box::new(
+        move |plane: &Option<[f64; 4]>, from: &[f64; 6], steps: &[Step]| match plane {
+            Some(p) => check_clearance(
+                robot,
+                from,
+                steps,
+                p,
+                options.tcp_offset_m,
+                options.table_clearance_m,
+            ),
+            None => Ok(()),
+        },
+    )
+}
+
+/// A next view's joints and which candidate they reach (0 = the chosen pose).
+pub type ViewTarget = ([f64; 6], usize);
+
+/// The grasp as a program from `current` — open, pre-grasp, approach, close,
+/// lift — whose moves clear the table: straight to the pre-grasp, else first
+/// to 0.15 m above it and down in a line; each with the hand as planned, then
+/// half-turned; each from every IK seed. Else the plainest attempt's reason.
+pub fn grasp_program(
+    robot: &RobotProfile,
+    grasp: &Grasp,
+    options: &Options,
+    current: &[f64; 6],
+    table_plane: &Option<[f64; 4]>,
+) -> Result<(GraspMotion, Vec<Step>), String> {
+    let clear_of = clear_of_table(robot, options);
+    let program = |seed: &[f64; 6], turned: bool, raise_m: f64| {
+        let m = grasp_motion_turned(robot, grasp, options, seed, turned)?;
+        let mut steps = vec![Step::Raw(options.gripper_open.clone())];
+        if raise_m > 0.0 {
+            let above = Translation3::new(0.0, 0.0, raise_m)
+                * half_turned(grasp.pre_grasp.to_isometry(), turned);
+            let q = ik(robot, &above, options.tcp_offset_m, &m.pre_grasp)
+                .map_err(|e| format!("above the pre-grasp: {e}"))?;
+            steps.push(Step::MoveJ(q));
+            steps.push(Step::MoveL(m.pre_grasp));
+        } else {
+            steps.push(Step::MoveJ(m.pre_grasp));
+        }
+        steps.extend([
+            Step::MoveL(m.grasp),
+            Step::Raw(options.gripper_close.clone()),
+            Step::Sleep(0.5),
+            Step::MoveL(m.lift),
+        ]);
+        Ok((m, steps))
+    };
+    let mut first = None;
+    for raise_m in [0.0, APPROACH_FROM_ABOVE_M] {
+        for turned in [false, true] {
+            match clear_program(
+                current,
+                table_plane,
+                |s| program(s, turned, raise_m),
+                &clear_of,
+            ) {
+                Ok(p) => return Ok(p),
+                Err(e) => {
+                    first.get_or_insert(e);
+                }
+            }
+        }
+    }
+    Err(first.unwrap_or_else(|| "no program".into()))
+}
+
+/// The move to a next view (its pose, else its alternatives, each also from
+/// closer along its axis) whose path clears the table, over the IK seeds;
+/// with the index of the candidate reached (0 = the chosen pose).
+pub fn view_program(
+    robot: &RobotProfile,
+    next_view: &crate::planner::NextView,
+    options: &Options,
+    current: &[f64; 6],
+    table_plane: &Option<[f64; 4]>,
+) -> Result<(ViewTarget, Vec<Step>), String> {
+    let clear_of = clear_of_table(robot, options);
+    let program = |seed: &[f64; 6]| {
+        let (q, k) = reach_view(robot, next_view, seed)
+            .map_err(|e| format!("next view unreachable: {e}"))?;
+        let q: [f64; 6] = q
+            .try_into()
+            .map_err(|_| "six joints expected".to_string())?;
+        Ok(((q, k), vec![Step::MoveJ(q)]))
+    };
+    clear_program(current, table_plane, program, &clear_of)
+}
+
 /// The request for one view, in the chosen (or the smallest 1 mm) encoding.
 fn encode(
     cloud: &PointCloud,
@@ -603,17 +697,6 @@ pub fn run(
         .map(String::from)
         .collect();
     let mut table_plane: Option<[f64; 4]> = None;
-    let clear_of = |plane: &Option<[f64; 4]>, from: &[f64; 6], steps: &[Step]| match plane {
-        Some(p) => check_clearance(
-            robot,
-            from,
-            steps,
-            p,
-            options.tcp_offset_m,
-            options.table_clearance_m,
-        ),
-        None => Ok(()),
-    };
     let mut session = Session {
         views: Vec::new(),
         answer: None,
@@ -710,49 +793,7 @@ pub fn run(
                         grasp.opening_m
                     ),
                 );
-                // Straight to the pre-grasp; else first to a point above it
-                // and down in a line (a joint-space swing may dip the tool).
-                let program = |seed: &[f64; 6], turned: bool, raise_m: f64| {
-                    let m = grasp_motion_turned(robot, grasp, options, seed, turned)?;
-                    let mut steps = vec![Step::Raw(options.gripper_open.clone())];
-                    if raise_m > 0.0 {
-                        let above = Translation3::new(0.0, 0.0, raise_m)
-                            * half_turned(grasp.pre_grasp.to_isometry(), turned);
-                        let q = ik(robot, &above, options.tcp_offset_m, &m.pre_grasp)
-                            .map_err(|e| format!("above the pre-grasp: {e}"))?;
-                        steps.push(Step::MoveJ(q));
-                        steps.push(Step::MoveL(m.pre_grasp));
-                    } else {
-                        steps.push(Step::MoveJ(m.pre_grasp));
-                    }
-                    steps.extend([
-                        Step::MoveL(m.grasp),
-                        Step::Raw(options.gripper_close.clone()),
-                        Step::Sleep(0.5),
-                        Step::MoveL(m.lift),
-                    ]);
-                    Ok((m, steps))
-                };
-                let mut found = Err(String::new());
-                'search: for raise_m in [0.0, APPROACH_FROM_ABOVE_M] {
-                    for turned in [false, true] {
-                        let tried = clear_program(
-                            &joints,
-                            &table_plane,
-                            |s| program(s, turned, raise_m),
-                            &clear_of,
-                        );
-                        match tried {
-                            Ok(p) => {
-                                found = Ok(p);
-                                break 'search;
-                            }
-                            // Report the plainest attempt's reason.
-                            Err(e) if found.as_ref().is_err_and(|f| f.is_empty()) => found = Err(e),
-                            Err(_) => {}
-                        }
-                    }
-                }
+                let found = grasp_program(robot, grasp, options, &joints, &table_plane);
                 let (motion, steps) = match found {
                     Ok(found) => found,
                     Err(e) => return finish(session, log, Some(format!("grasp refused: {e}"))),
@@ -791,19 +832,11 @@ pub fn run(
                         next_view.trigger.as_str()
                     ),
                 );
-                let program = |seed: &[f64; 6]| {
-                    let (q, k) = reach_view(robot, next_view, seed)
-                        .map_err(|e| format!("next view unreachable: {e}"))?;
-                    let q: [f64; 6] = q
-                        .try_into()
-                        .map_err(|_| "six joints expected".to_string())?;
-                    Ok(((q, k), vec![Step::MoveJ(q)]))
-                };
-                let ((q, k), steps) = match clear_program(&joints, &table_plane, program, &clear_of)
-                {
-                    Ok(found) => found,
-                    Err(e) => return finish(session, log, Some(e)),
-                };
+                let ((q, k), steps) =
+                    match view_program(robot, next_view, options, &joints, &table_plane) {
+                        Ok(found) => found,
+                        Err(e) => return finish(session, log, Some(e)),
+                    };
                 if k > 0 {
                     let alt = &next_view.alternatives[k - 1];
                     log.step(
