@@ -24,6 +24,9 @@ pub struct ObjectRow {
     pub no_grasp: usize,
     /// Judged to hold at μ = 0.5.
     pub success_mu_05: usize,
+    /// Of those, the ones the UR5 can also execute from the last view with
+    /// every move clear of the table (the reference client's program search).
+    pub success_arm_clear: usize,
     /// Median of the least friction coefficient over grasps that closed.
     pub min_mu_median: Option<f64>,
     /// Mean δ of the final grasps [rad].
@@ -43,6 +46,17 @@ fn count(stops: &mut Vec<(String, usize)>, reason: String) {
         Some((_, n)) => *n += 1,
         None => stops.push((kind, 1)),
     }
+}
+
+/// Whether the reference client finds a grasp program from `joints` whose
+/// moves all clear the table (top at z = 0 in the base frame).
+fn arm_can_execute(robot: &RobotProfile, grasp: &crate::planner::Grasp, joints: &[f64]) -> bool {
+    let Ok(q) = <[f64; 6]>::try_from(joints) else {
+        return false;
+    };
+    let table = Some([0.0, 0.0, 1.0, 0.0]);
+    let options = crate::ur::client::Options::default();
+    crate::ur::client::grasp_program(robot, grasp, &options, &q, &table).is_ok()
 }
 
 /// Runs `poses` episodes per object.
@@ -76,6 +90,7 @@ pub fn run(
             views_more: 0,
             no_grasp: 0,
             success_mu_05: 0,
+            success_arm_clear: 0,
             min_mu_median: None,
             delta_rad_mean: None,
             z_diff_mm_mean: None,
@@ -114,6 +129,9 @@ pub fn run(
                     }
                     if j.holds_at(0.5) {
                         row.success_mu_05 += 1;
+                        if arm_can_execute(&robot, grasp, &ep.joints) {
+                            row.success_arm_clear += 1;
+                        }
                     }
                     if j.min_mu.is_finite() {
                         mus.push(j.min_mu);
@@ -148,12 +166,12 @@ pub fn run(
 /// The table as text, like the paper's Table I with the success figures beside it.
 pub fn table(rows: &[ObjectRow], max_views: usize) -> String {
     let mut s = format!(
-        "| object | poses | 1 view | 2 views | >2 | no grasp (≤{max_views} views) | holds at μ=0.5 | median min-μ | XOY δ [rad] | XOZ |Z1−Z2| [mm] | plan [ms/view] |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "| object | poses | 1 view | 2 views | >2 | no grasp (≤{max_views} views) | holds at μ=0.5 | … and the arm clears the table | median min-μ | XOY δ [rad] | XOZ |Z1−Z2| [mm] | plan [ms/view] |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} ({:.0} %) | {} | {} | {} | {:.2} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} ({:.0} %) | {} ({:.0} %) | {} | {} | {} | {:.2} |\n",
             r.object,
             r.poses,
             r.views_1,
@@ -162,6 +180,8 @@ pub fn table(rows: &[ObjectRow], max_views: usize) -> String {
             r.no_grasp,
             r.success_mu_05,
             100.0 * r.success_mu_05 as f64 / r.poses.max(1) as f64,
+            r.success_arm_clear,
+            100.0 * r.success_arm_clear as f64 / r.poses.max(1) as f64,
             opt(r.min_mu_median, 3),
             opt(r.delta_rad_mean, 4),
             opt(r.z_diff_mm_mean, 3),

@@ -46,6 +46,8 @@ pub struct Episode {
     pub judgement: Option<Judgement>,
     /// Planner time summed over the views [ms].
     pub plan_ms: f64,
+    /// The arm's joints at the last view [rad].
+    pub joints: Vec<f64>,
     /// Why the loop stopped, when it did not end in a grasp.
     pub stop: Option<String>,
 }
@@ -180,11 +182,12 @@ pub fn run(
     let mut q = q0.to_vec();
     let mut plan_ms = 0.0;
     let mut view = 0;
-    let stopped = |views, plan, plan_ms, why: String| Episode {
+    let stopped = |views, plan, plan_ms, joints: &[f64], why: String| Episode {
         views,
         plan,
         judgement: None,
         plan_ms,
+        joints: joints.to_vec(),
         stop: Some(why),
     };
     loop {
@@ -201,18 +204,19 @@ pub fn run(
                     plan,
                     judgement,
                     plan_ms,
+                    joints: q,
                     stop: None,
                 });
             }
             Outcome::NextView { next_view } => next_view.clone(),
             Outcome::NoObject | Outcome::NoGrasp => {
                 let why = format!("{}: {}", plan.outcome.name(), plan.reason);
-                return Ok(stopped(view, plan, plan_ms, why));
+                return Ok(stopped(view, plan, plan_ms, &q, why));
             }
         };
         if view >= max_views.max(1) {
             let why = format!("view limit {max_views} reached");
-            return Ok(stopped(view, plan, plan_ms, why));
+            return Ok(stopped(view, plan, plan_ms, &q, why));
         }
         match reach_view(robot, &next, &q) {
             Ok((solution, _)) => q = solution,
@@ -221,6 +225,7 @@ pub fn run(
                     view,
                     plan,
                     plan_ms,
+                    &q,
                     format!("next view unreachable: {e}"),
                 ))
             }
