@@ -4,12 +4,14 @@
 //! - [`script`]: URScript `movej` / `movel` to the secondary interface (TCP 30002).
 //! - [`controller`]: a simulated controller speaking both, on 127.0.0.1.
 //! - [`client`]: the loop — capture, encode, plan, next view or grasp.
+//! - [`motion`]: IK for the grasp, the programs, and their table check.
 //! - [`Graspd`]: the gRPC connection to a graspd (remote, or started in-process).
 //! - [`SimWorld`]: a scene, a wrist camera and a simulated controller.
 
 pub mod client;
 pub mod command;
 pub mod controller;
+pub mod motion;
 pub mod rtde;
 pub mod script;
 
