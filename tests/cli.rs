@@ -382,3 +382,64 @@ fn ur5_client_uses_the_service_configuration() {
         "{err}"
     );
 }
+
+/// Client and server must be the same robot: against a server whose UR5 has
+/// its camera 2 cm further out, the client refuses (naming the difference)
+/// until it is given the server's configuration.
+#[test]
+fn ur5_client_refuses_a_server_with_another_profile() {
+    use std::io::{BufRead, BufReader};
+    let dir = std::env::temp_dir().join(format!("graspd-profile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("graspd.toml");
+    std::fs::write(
+        &config,
+        "[[robots]]\nid = \"ur5\"\nurdf = \"builtin:ur5\"\nbase_link = \"base\"\nflange_link = \"tool0\"\n\
+         flange_from_sensor = { position = [0.0, 0.0, 0.12], orientation = [0.0, 0.0, 0.0, 1.0] }\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--workers",
+            "1",
+            "--config",
+        ])
+        .arg(&config)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Killed however the test ends.
+    struct Server(std::process::Child);
+    impl Drop for Server {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let out = child.stdout.take().unwrap();
+    let _server = Server(child);
+    let mut first = String::new();
+    BufReader::new(out).read_line(&mut first).unwrap();
+    let addr = first
+        .trim_end()
+        .strip_prefix("graspd listening on ")
+        .unwrap()
+        .to_string();
+    let (ok, _, err) = graspd(&["ur5", "--addr", &addr, "--seed", "3", "--object", "bottle"]);
+    assert!(!ok);
+    assert!(
+        err.contains("the server's profile is not the client's")
+            && err.contains("flange_from_sensor"),
+        "{err}"
+    );
+    let config = config.to_str().unwrap();
+    let (ok, text, err) = graspd(&[
+        "ur5", "--addr", &addr, "--config", config, "--seed", "3", "--object", "bottle",
+    ]);
+    assert!(ok, "{err}");
+    assert!(text.contains("done: grasped and lifted"), "{text}");
+}

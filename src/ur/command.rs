@@ -189,6 +189,17 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         Some(addr) => Graspd::connect(addr)?,
         None => Graspd::in_process(config)?,
     };
+    // The server computes the sensor pose from the joints with its profile,
+    // the client solves IK with its own: they must be the same robot.
+    let server = graspd.get_robot(&a.robot_id)?;
+    if let Some(diff) =
+        super::profile_mismatch(&crate::service::core::robot_to_proto(&robot), &server)
+    {
+        return Err(format!(
+            "--robot-id {:?}: the server's profile is not the client's ({diff}); give the client the server's --config",
+            a.robot_id
+        ));
+    }
     println!(
         "graspd at {}{}; frames: base = the UR base frame (graspd's world), joint space in rad, views in the camera's optical frame",
         graspd.addr,

@@ -121,6 +121,16 @@ impl Graspd {
             .map_err(|s| format!("graspd refused: {:?}: {}", s.code(), s.message()))
     }
 
+    /// The server's profile of robot `id`.
+    pub fn get_robot(&mut self, id: &str) -> Result<proto::Robot, String> {
+        let mut req = tonic::Request::new(proto::GetRobotRequest { id: id.into() });
+        req.set_timeout(self.timeout);
+        self.rt
+            .block_on(self.client.get_robot(req))
+            .map(|r| r.into_inner())
+            .map_err(|s| format!("graspd GetRobot {id:?}: {:?}: {}", s.code(), s.message()))
+    }
+
     /// Stops the in-process server (if any), draining what is in flight.
     pub fn shutdown(mut self) -> Result<(), String> {
         if let Some((stop, server)) = self.server.take() {
@@ -129,6 +139,62 @@ impl Graspd {
         }
         Ok(())
     }
+}
+
+/// Where the client's profile and the server's differ, in words; `None`
+/// when they agree on everything the API shows (links, joints and limits,
+/// hand–eye transform, gripper). The URDF's link geometry is not in the API,
+/// so it cannot be compared.
+pub fn profile_mismatch(client: &proto::Robot, server: &proto::Robot) -> Option<String> {
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6;
+    let mut diffs = Vec::new();
+    if (&client.base_link, &client.flange_link) != (&server.base_link, &server.flange_link) {
+        diffs.push(format!(
+            "links {} → {} here, {} → {} on the server",
+            client.base_link, client.flange_link, server.base_link, server.flange_link
+        ));
+    }
+    let joints = |r: &proto::Robot| -> Vec<(String, f64, f64)> {
+        r.joints
+            .iter()
+            .map(|j| (j.name.clone(), j.lower_rad, j.upper_rad))
+            .collect()
+    };
+    let (a, b) = (joints(client), joints(server));
+    if a.len() != b.len()
+        || a.iter()
+            .zip(&b)
+            .any(|(x, y)| x.0 != y.0 || !close(x.1, y.1) || !close(x.2, y.2))
+    {
+        diffs.push("joints or their limits".into());
+    }
+    let pose = |r: &proto::Robot| {
+        let p = r.flange_from_sensor.unwrap_or_default();
+        let (t, q) = (
+            p.position.unwrap_or_default(),
+            p.orientation.unwrap_or_default(),
+        );
+        ([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+    };
+    let ((ta, qa), (tb, qb)) = (pose(client), pose(server));
+    let same_q = |s: f64| qa.iter().zip(&qb).all(|(x, y)| close(*x, s * y));
+    if !ta.iter().zip(&tb).all(|(x, y)| close(*x, *y)) || !(same_q(1.0) || same_q(-1.0)) {
+        diffs.push(format!(
+            "flange_from_sensor: position {ta:?} here, {tb:?} on the server"
+        ));
+    }
+    let g = |r: &proto::Robot| {
+        let g = r.gripper.unwrap_or_default();
+        [g.max_opening_m, g.hand_width_m, g.finger_depth_m]
+    };
+    if !g(client).iter().zip(&g(server)).all(|(x, y)| close(*x, *y)) {
+        diffs.push(format!(
+            "gripper {:?} here, {:?} on the server",
+            g(client),
+            g(server)
+        ));
+    }
+    (!diffs.is_empty()).then(|| diffs.join("; "))
 }
 
 /// A simulated tabletop: the scene, the Xtion on the UR5's wrist, and a
