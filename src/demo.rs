@@ -16,7 +16,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3};
 
 use crate::cloud::PointCloud;
-use crate::planner::{self, Outcome, Pose};
+use crate::planner::{self, Pose};
 use crate::service::ServiceConfig;
 use crate::sim::judge::judge;
 use crate::ur::client::{self, Log, Options};
@@ -72,10 +72,8 @@ pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
             v.round_trip_ms
         );
     }
-    let grasp = match session.answer.as_ref().map(|a| &a.outcome) {
-        Some(Outcome::Grasp { grasp, .. }) => Some(grasp.clone()),
-        _ => None,
-    };
+    // The grasp the arm carried out (the planner's best, or an alternative).
+    let grasp = session.grasp.clone();
     match &grasp {
         Some(grasp) => {
             println!("grasp after {} view(s), base frame:", session.views.len());

@@ -181,9 +181,13 @@ fn the_whole_loop_grasps_a_bottle_through_a_real_server() {
     assert_eq!(session.stop, None, "{:?}", session.log);
     assert!(session.grasped);
     assert_eq!(session.views.len(), 1);
-    let Some(Outcome::Grasp { grasp, .. }) = session.answer.as_ref().map(|a| &a.outcome) else {
+    let Some(Outcome::Grasp { grasp: best, .. }) = session.answer.as_ref().map(|a| &a.outcome)
+    else {
         panic!("no grasp: {:?}", session.log)
     };
+    // The bottle's best grasp is executable: it is the one carried out.
+    let grasp = session.grasp.as_ref().unwrap();
+    assert_eq!(grasp.position, best.position);
     // The program the controller received is the grasp: open, pre-grasp,
     // approach, close, lift — at the default limits — and the arm ended at the lift.
     let state = world.controller.state();
@@ -467,4 +471,44 @@ fn a_grasp_that_cannot_clear_the_table_is_not_sent() {
     assert!(why.starts_with("grasp refused: move"), "{why}");
     assert!(!session.grasped);
     assert!(world.controller.state().programs.is_empty());
+}
+
+/// When the arm cannot carry out the best grasp, the client takes the
+/// planner's next alternative that it can, and says so.
+#[test]
+fn an_alternative_grasp_is_taken_when_the_best_cannot_be_executed() {
+    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let mut arm = world.arm().unwrap();
+    let mut capture = |_: &mut Log| world.capture();
+    let mut first_alternative = None;
+    let mut call = |req| {
+        let mut resp = graspd.plan(req)?;
+        assert!(!resp.alternatives.is_empty(), "the bottle has alternatives");
+        first_alternative = resp.alternatives[0].pose;
+        // Move the best grasp 3 m away: out of the arm's reach.
+        let g = resp.grasp.as_mut().unwrap();
+        g.pose.as_mut().unwrap().position.as_mut().unwrap().x += 3.0;
+        g.pre_grasp.as_mut().unwrap().position.as_mut().unwrap().x += 3.0;
+        Ok(resp)
+    };
+    let mut log = Log::new(false);
+    let session = client::run(
+        &world.robot,
+        &mut arm,
+        &mut capture,
+        &mut call,
+        &Options::default(),
+        &mut log,
+    )
+    .unwrap();
+    graspd.shutdown().unwrap();
+    assert!(session.grasped, "{:?}", session.stop);
+    let want = first_alternative.unwrap().position.unwrap();
+    let got = session.grasp.as_ref().unwrap().position;
+    assert_eq!(got, [want.x, want.y, want.z]);
+    assert!(session
+        .log
+        .iter()
+        .any(|l| l.contains("alternative 1 (the arm cannot carry out the better")));
 }

@@ -319,6 +319,9 @@ pub struct Session {
     /// The last answer.
     pub answer: Option<Answer>,
     pub motion: Option<GraspMotion>,
+    /// The grasp the motion carries out (the planner's best, or the first
+    /// alternative the arm can execute clear of the table).
+    pub grasp: Option<crate::planner::Grasp>,
     /// Whether the grasp program ran (false: dry run, or no grasp).
     pub grasped: bool,
     /// Why the session stopped short of a grasp.
@@ -412,6 +415,7 @@ pub fn run(
         views: Vec::new(),
         answer: None,
         motion: None,
+        grasp: None,
         grasped: false,
         stop: None,
         log: Vec::new(),
@@ -489,12 +493,43 @@ pub fn run(
         });
         session.answer = Some(answer.clone());
         match &answer.outcome {
-            Outcome::Grasp { grasp, .. } => {
+            Outcome::Grasp {
+                grasp: best,
+                alternatives,
+            } => {
+                // The best grasp the arm can carry out clear of the table:
+                // the planner's first, else its alternatives in rank order.
+                let mut first_error = None;
+                let mut found = None;
+                for (rank, grasp) in std::iter::once(best).chain(alternatives).enumerate() {
+                    match grasp_program(robot, grasp, options, &joints, &table_plane) {
+                        Ok(program) => {
+                            found = Some((rank, grasp, program));
+                            break;
+                        }
+                        Err(e) => {
+                            first_error.get_or_insert(e);
+                        }
+                    }
+                }
+                let Some((rank, grasp, (motion, steps))) = found else {
+                    let e = first_error.unwrap_or_default();
+                    let why = format!(
+                        "grasp refused: {e} (and the same for {} alternative(s))",
+                        alternatives.len()
+                    );
+                    return finish(session, log, Some(why));
+                };
                 log.step(
                     "grasp",
                     "base",
                     format!(
-                        "TCP {}, orientation (x, y, z, w) ({:+.4}, {:+.4}, {:+.4}, {:+.4}), pre-grasp {}, open {:.3} m",
+                        "{}TCP {}, orientation (x, y, z, w) ({:+.4}, {:+.4}, {:+.4}, {:+.4}), pre-grasp {}, open {:.3} m",
+                        if rank == 0 {
+                            String::new()
+                        } else {
+                            format!("alternative {rank} (the arm cannot carry out the better ones): ")
+                        },
                         fmt_p(&grasp.position),
                         grasp.orientation[0],
                         grasp.orientation[1],
@@ -504,11 +539,7 @@ pub fn run(
                         grasp.opening_m
                     ),
                 );
-                let found = grasp_program(robot, grasp, options, &joints, &table_plane);
-                let (motion, steps) = match found {
-                    Ok(found) => found,
-                    Err(e) => return finish(session, log, Some(format!("grasp refused: {e}"))),
-                };
+                session.grasp = Some(grasp.clone());
                 log.step(
                     "ik",
                     "joint space, rad",

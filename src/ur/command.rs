@@ -15,7 +15,6 @@ use super::client::{self, Arm, Log, Options};
 use super::script::Limits;
 use super::{rtde, Graspd, SimWorld};
 use crate::cloud::PointCloud;
-use crate::planner::Outcome;
 use crate::service::client::Encoding;
 use crate::service::ServiceConfig;
 
@@ -282,7 +281,7 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
             &options,
             &mut log,
         )?;
-        if let Some(Outcome::Grasp { grasp, .. }) = s.answer.as_ref().map(|x| &x.outcome) {
+        if let Some(grasp) = &s.grasp {
             let j = crate::sim::judge::judge(&world.scene, grasp, &world.robot.planner.gripper);
             match j.failure {
                 None => println!("judge: holds, least μ for force closure {:.3}", j.min_mu),
