@@ -443,3 +443,66 @@ fn ur5_client_refuses_a_server_with_another_profile() {
     assert!(ok, "{err}");
     assert!(text.contains("done: grasped and lifted"), "{text}");
 }
+
+/// `--confirm` shows each program and sends it only after `y` on stdin.
+#[test]
+fn ur5_client_sends_only_what_is_confirmed() {
+    use graspd::ur::controller::SimController;
+    use std::io::Write;
+    let Some(cloud) = common::data_file("clouds/krylon.pcd") else {
+        return;
+    };
+    let c = SimController::start([0.0, -1.9, 1.9, -1.57, -1.57, 0.0]).unwrap();
+    let (rtde, sec) = (
+        c.rtde_addr.port().to_string(),
+        c.secondary_addr.port().to_string(),
+    );
+    let capture = format!("cp '{}' \"$GRASPD_CAPTURE\"", cloud.display());
+    let run = |answer: &str| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+            .args([
+                "ur5",
+                "--robot-host",
+                "127.0.0.1",
+                "--rtde-port",
+                &rtde,
+                "--secondary-port",
+                &sec,
+                "--capture-cmd",
+                &capture,
+                "--execute",
+                "--confirm",
+            ])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(answer.as_bytes())
+            .unwrap();
+        let out = child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let text = run("n\n");
+    assert!(
+        text.contains("send `graspd_grasp` to the robot? [y/N]"),
+        "{text}"
+    );
+    assert!(
+        text.contains("not confirmed: the grasp was not sent"),
+        "{text}"
+    );
+    assert!(c.state().programs.is_empty());
+    let text = run("y\n");
+    assert!(text.contains("done: grasped and lifted"), "{text}");
+    assert_eq!(c.state().programs.len(), 1);
+}

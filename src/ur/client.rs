@@ -250,6 +250,8 @@ pub struct Options {
     /// None: the smallest encoding that keeps 1 mm (16-bit depth for an
     /// organized camera cloud, else int16 at 1 mm), with zstd.
     pub encoding: Option<(Encoding, Codec)>,
+    /// Ask on stdin before each program goes to a robot that executes it.
+    pub confirm: bool,
 }
 
 impl Default for Options {
@@ -264,6 +266,7 @@ impl Default for Options {
             gripper_open: "set_tool_digital_out(0, False)".into(),
             gripper_close: "set_tool_digital_out(0, True)".into(),
             encoding: None,
+            confirm: false,
         }
     }
 }
@@ -333,6 +336,37 @@ pub struct Session {
 pub type PlanCall<'a> = dyn FnMut(proto::PlanRequest) -> Result<proto::PlanResponse, String> + 'a;
 /// Captures one view: an optical-frame cloud from the wrist camera.
 pub type Capture<'a> = dyn FnMut(&mut Log) -> Result<PointCloud, String> + 'a;
+
+/// With `--confirm` and a robot that executes: shows the program and asks on
+/// stdin; only `y` or `yes` sends it. Otherwise always true.
+fn confirmed(
+    arm: &Arm,
+    options: &Options,
+    name: &str,
+    steps: &[Step],
+    log: &mut Log,
+) -> Result<bool, String> {
+    if !options.confirm || !matches!(arm, Arm::Ur { execute: true, .. }) {
+        return Ok(true);
+    }
+    for line in script::program(name, steps, &options.limits).lines() {
+        log.step("confirm", "", line);
+    }
+    use std::io::Write;
+    print!("send `{name}` to the robot? [y/N] ");
+    let _ = std::io::stdout().flush();
+    let mut answer = String::new();
+    std::io::stdin()
+        .read_line(&mut answer)
+        .map_err(|e| format!("--confirm: reading stdin: {e}"))?;
+    let yes = matches!(answer.trim().to_ascii_lowercase().as_str(), "y" | "yes");
+    log.step(
+        "confirm",
+        "",
+        if yes { "yes: sending" } else { "no: not sent" },
+    );
+    Ok(yes)
+}
 
 /// How a program was checked, for the log.
 fn clearance_note(table_plane: &Option<[f64; 4]>, steps: &[Step], options: &Options) -> String {
@@ -553,6 +587,10 @@ pub fn run(
                     ),
                 );
                 session.motion = Some(motion);
+                if !confirmed(arm, options, "graspd_grasp", &steps, log)? {
+                    let why = "not confirmed: the grasp was not sent".to_string();
+                    return finish(session, log, Some(why));
+                }
                 let moved = arm.run("graspd_grasp", &steps, &options.limits, log)?;
                 session.grasped = moved == Moved::Yes;
                 let stop = (!session.grasped)
@@ -599,6 +637,10 @@ pub fn run(
                         clearance_note(&table_plane, &steps, options)
                     ),
                 );
+                if !confirmed(arm, options, "graspd_view", &steps, log)? {
+                    let why = "not confirmed: the move to the next view was not sent".to_string();
+                    return finish(session, log, Some(why));
+                }
                 if arm.run("graspd_view", &steps, &options.limits, log)? == Moved::DryRun {
                     let why =
                         "dry run: the move to the next view was printed, not executed".to_string();

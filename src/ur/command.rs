@@ -57,6 +57,9 @@ pub struct Ur5Args {
     /// Send the moves to the real robot (otherwise they are printed).
     #[arg(long)]
     execute: bool,
+    /// With --execute: show each program and send it only after `y` on stdin.
+    #[arg(long)]
+    confirm: bool,
     /// Views before giving up.
     #[arg(long, default_value_t = 2)]
     max_views: usize,
@@ -156,6 +159,7 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         gripper_open: a.gripper_open.clone(),
         gripper_close: a.gripper_close.clone(),
         encoding,
+        confirm: a.confirm,
     };
     options.validate()?;
     let config = ServiceConfig::load(a.config.as_deref())?;
