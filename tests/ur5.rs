@@ -8,6 +8,7 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use graspd::planner::Outcome;
+use graspd::service::proto::PlanResponse;
 use graspd::service::ServiceConfig;
 use graspd::sim::Shape;
 use graspd::ur::client::{self, Arm, Log, Options};
@@ -152,20 +153,35 @@ fn rtde_refusals_are_named() {
     assert!(e.contains("reading a header"), "{e}");
 }
 
-fn run_sim(world: &SimWorld, graspd: &mut Graspd, options: &Options) -> client::Session {
-    let mut arm = world.arm().unwrap();
-    let mut log = Log::new(false);
+/// One session on `world` with `arm`, through a real graspd on 127.0.0.1
+/// (default options); `tweak` may change each answer before the client sees it.
+fn session_with(
+    world: &SimWorld,
+    arm: &mut Arm,
+    mut tweak: impl FnMut(&mut PlanResponse),
+) -> Result<client::Session, String> {
+    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
     let mut capture = |_: &mut Log| world.capture();
-    let mut call = |req| graspd.plan(req);
-    client::run(
+    let mut call = |req| {
+        let mut resp = graspd.plan(req)?;
+        tweak(&mut resp);
+        Ok(resp)
+    };
+    let session = client::run(
         &world.robot,
-        &mut arm,
+        arm,
         &mut capture,
         &mut call,
-        options,
-        &mut log,
-    )
-    .unwrap()
+        &Options::default(),
+        &mut Log::new(false),
+    );
+    graspd.shutdown().unwrap();
+    session
+}
+
+/// [`session_with`] on the simulated controller's own arm, answers as sent.
+fn run_sim(world: &SimWorld) -> client::Session {
+    session_with(world, &mut world.arm().unwrap(), |_| {}).unwrap()
 }
 
 fn close(a: &[f64; 6], b: &[f64; 6], tol: f64) -> bool {
@@ -175,9 +191,7 @@ fn close(a: &[f64; 6], b: &[f64; 6], tol: f64) -> bool {
 #[test]
 fn the_whole_loop_grasps_a_bottle_through_a_real_server() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
-    let session = run_sim(&world, &mut graspd, &Options::default());
-    graspd.shutdown().unwrap();
+    let session = run_sim(&world);
     assert_eq!(session.stop, None, "{:?}", session.log);
     assert!(session.grasped);
     assert_eq!(session.views.len(), 1);
@@ -247,9 +261,7 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
     };
     let robot = graspd::robot::RobotProfile::builtin_ur5();
     let world = SimWorld::new("box", &shape, [0.5, 0.05], 25f64.to_radians(), robot).unwrap();
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
-    let session = run_sim(&world, &mut graspd, &Options::default());
-    graspd.shutdown().unwrap();
+    let session = run_sim(&world);
     assert_eq!(session.views.len(), 2, "{:#?}", session.log);
     let state = world.controller.state();
     assert!(
@@ -271,7 +283,6 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
 fn without_execute_nothing_is_sent() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
     let q0 = world.controller.state().q;
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
     let mut arm = match world.arm().unwrap() {
         Arm::Ur {
             rtde,
@@ -286,19 +297,7 @@ fn without_execute_nothing_is_sent() {
         },
         a => a,
     };
-    let mut log = Log::new(false);
-    let mut capture = |_: &mut Log| world.capture();
-    let mut call = |req| graspd.plan(req);
-    let session = client::run(
-        &world.robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &Options::default(),
-        &mut log,
-    )
-    .unwrap();
-    graspd.shutdown().unwrap();
+    let session = session_with(&world, &mut arm, |_| {}).unwrap();
     assert!(!session.grasped);
     assert!(session.stop.as_deref().unwrap().contains("dry run"));
     assert!(
@@ -363,21 +362,8 @@ fn bad_options_are_refused_before_anything_moves() {
 fn a_protective_stop_is_reported_not_waited_out() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
     world.controller.stop_next_move_at(0.5);
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
-    let mut arm = world.arm().unwrap();
-    let mut log = Log::new(false);
-    let mut capture = |_: &mut Log| world.capture();
-    let mut call = |req| graspd.plan(req);
-    let e = client::run(
-        &world.robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &Options::default(),
-        &mut log,
-    )
-    .expect_err("the stop is an error");
-    graspd.shutdown().unwrap();
+    let e =
+        session_with(&world, &mut world.arm().unwrap(), |_| {}).expect_err("the stop is an error");
     assert!(e.contains("stopped before its last target"), "{e}");
     assert_eq!(world.controller.state().errors, ["protective stop"]);
 }
@@ -388,20 +374,8 @@ fn a_protective_stop_is_reported_not_waited_out() {
 fn a_program_the_controller_ignores_is_reported() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
     world.controller.ignore_programs();
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
-    let mut arm = world.arm().unwrap();
-    let mut capture = |_: &mut Log| world.capture();
-    let mut call = |req| graspd.plan(req);
-    let e = client::run(
-        &world.robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &Options::default(),
-        &mut Log::new(false),
-    )
-    .expect_err("an ignored program is an error");
-    graspd.shutdown().unwrap();
+    let e = session_with(&world, &mut world.arm().unwrap(), |_| {})
+        .expect_err("an ignored program is an error");
     assert!(
         e.contains("did not start") && e.contains("Remote Control"),
         "{e}"
@@ -447,26 +421,12 @@ fn moves_into_the_table_are_refused() {
 #[test]
 fn a_grasp_that_cannot_clear_the_table_is_not_sent() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
-    let mut arm = world.arm().unwrap();
-    let mut capture = |_: &mut Log| world.capture();
-    let mut call = |req| {
-        let mut resp = graspd.plan(req)?;
+    let session = session_with(&world, &mut world.arm().unwrap(), |resp| {
         assert_eq!(resp.table_plane.len(), 4, "the server reports the table");
         assert!((resp.table_plane[2] - 1.0).abs() < 1e-3 && resp.table_plane[3].abs() < 0.005);
         resp.table_plane[3] = 0.12; // 12 cm up: through the bottle's middle
-        Ok(resp)
-    };
-    let session = client::run(
-        &world.robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &Options::default(),
-        &mut Log::new(false),
-    )
+    })
     .unwrap();
-    graspd.shutdown().unwrap();
     let why = session.stop.unwrap();
     assert!(why.starts_with("grasp refused: move"), "{why}");
     assert!(!session.grasped);
@@ -478,31 +438,16 @@ fn a_grasp_that_cannot_clear_the_table_is_not_sent() {
 #[test]
 fn an_alternative_grasp_is_taken_when_the_best_cannot_be_executed() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
-    let mut arm = world.arm().unwrap();
-    let mut capture = |_: &mut Log| world.capture();
     let mut first_alternative = None;
-    let mut call = |req| {
-        let mut resp = graspd.plan(req)?;
+    let session = session_with(&world, &mut world.arm().unwrap(), |resp| {
         assert!(!resp.alternatives.is_empty(), "the bottle has alternatives");
         first_alternative = resp.alternatives[0].pose;
         // Move the best grasp 3 m away: out of the arm's reach.
         let g = resp.grasp.as_mut().unwrap();
         g.pose.as_mut().unwrap().position.as_mut().unwrap().x += 3.0;
         g.pre_grasp.as_mut().unwrap().position.as_mut().unwrap().x += 3.0;
-        Ok(resp)
-    };
-    let mut log = Log::new(false);
-    let session = client::run(
-        &world.robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &Options::default(),
-        &mut log,
-    )
+    })
     .unwrap();
-    graspd.shutdown().unwrap();
     assert!(session.grasped, "{:?}", session.stop);
     let want = first_alternative.unwrap().position.unwrap();
     let got = session.grasp.as_ref().unwrap().position;
