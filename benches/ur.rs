@@ -6,7 +6,7 @@
 
 use divan::{black_box, Bencher};
 use graspd::cloud::wire::Codec;
-use graspd::planner::{self, Outcome};
+use graspd::planner::{self, Grasp, Outcome};
 use graspd::robot::RobotProfile;
 use graspd::service::client::{self, Encoding};
 use graspd::ur::client::{grasp_motion, Options};
@@ -51,13 +51,13 @@ fn encode_depth16_zstd(bencher: Bencher) {
     });
 }
 
-#[divan::bench]
-fn grasp_ik_three_targets(bencher: Bencher) {
+/// The seeded demo bottle planned from the arm's first view: the robot, its
+/// joints there, and the grasp.
+fn bottle_grasp() -> (RobotProfile, [f64; 6], Grasp) {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
     let robot = RobotProfile::builtin_ur5();
-    let chain = robot.chain.as_ref().unwrap();
     let q = world.controller.state().q;
-    let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
+    let world_from_sensor = robot.chain.as_ref().unwrap().forward(&q) * robot.flange_from_sensor;
     let plan = planner::plan(
         &world.capture().unwrap(),
         &world_from_sensor,
@@ -66,6 +66,12 @@ fn grasp_ik_three_targets(bencher: Bencher) {
     let Outcome::Grasp { grasp, .. } = plan.outcome else {
         panic!("the seeded bottle is grasped: {}", plan.reason)
     };
+    (robot, q, grasp)
+}
+
+#[divan::bench]
+fn grasp_ik_three_targets(bencher: Bencher) {
+    let (robot, q, grasp) = bottle_grasp();
     let options = Options::default();
     bencher.bench_local(|| grasp_motion(&robot, black_box(&grasp), &options, &q).unwrap());
 }
@@ -75,19 +81,7 @@ fn grasp_ik_three_targets(bencher: Bencher) {
 #[divan::bench]
 fn table_check_grasp_program(bencher: Bencher) {
     use graspd::ur::script::Step;
-    let world = SimWorld::seeded(3, Some("bottle")).unwrap();
-    let robot = RobotProfile::builtin_ur5();
-    let chain = robot.chain.as_ref().unwrap();
-    let q = world.controller.state().q;
-    let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
-    let plan = planner::plan(
-        &world.capture().unwrap(),
-        &world_from_sensor,
-        &robot.planner,
-    );
-    let Outcome::Grasp { grasp, .. } = plan.outcome else {
-        panic!("the seeded bottle is grasped: {}", plan.reason)
-    };
+    let (robot, q, grasp) = bottle_grasp();
     let m = grasp_motion(&robot, &grasp, &Options::default(), &q).unwrap();
     let steps = [
         Step::MoveJ(m.pre_grasp),
