@@ -316,32 +316,36 @@ fn ur5_client_from_a_file_prints_the_script() {
     assert!(err.contains("--joints: 2 values"), "{err}");
 }
 
+/// A simulated controller on 127.0.0.1 and the `graspd ur5` flags that
+/// drive it as a real robot: `--robot-host`, its two ports, and a
+/// `--capture-cmd` that copies the krylon cloud (None without the data).
+fn simulated_robot() -> Option<(graspd::ur::controller::SimController, Vec<String>)> {
+    let cloud = common::data_file("clouds/krylon.pcd")?;
+    let c =
+        graspd::ur::controller::SimController::start([0.0, -1.9, 1.9, -1.57, -1.57, 0.0]).unwrap();
+    let args = [
+        "ur5".to_string(),
+        "--robot-host".into(),
+        "127.0.0.1".into(),
+        "--rtde-port".into(),
+        c.rtde_addr.port().to_string(),
+        "--secondary-port".into(),
+        c.secondary_addr.port().to_string(),
+        "--capture-cmd".into(),
+        format!("cp '{}' \"$GRASPD_CAPTURE\"", cloud.display()),
+    ];
+    Some((c, args.to_vec()))
+}
+
 /// The real-robot path — `--robot-host` with RTDE and secondary ports and a
 /// `--capture-cmd` — against a simulated controller on 127.0.0.1: without
 /// `--execute` nothing reaches the controller; with it, the program does.
 #[test]
 fn ur5_client_drives_a_controller_only_with_execute() {
-    use graspd::ur::controller::SimController;
-    let Some(cloud) = common::data_file("clouds/krylon.pcd") else {
+    let Some((c, robot_args)) = simulated_robot() else {
         return;
     };
-    let c = SimController::start([0.0, -1.9, 1.9, -1.57, -1.57, 0.0]).unwrap();
-    let (rtde, sec) = (
-        c.rtde_addr.port().to_string(),
-        c.secondary_addr.port().to_string(),
-    );
-    let capture = format!("cp '{}' \"$GRASPD_CAPTURE\"", cloud.display());
-    let args = [
-        "ur5",
-        "--robot-host",
-        "127.0.0.1",
-        "--rtde-port",
-        &rtde,
-        "--secondary-port",
-        &sec,
-        "--capture-cmd",
-        &capture,
-    ];
+    let args: Vec<&str> = robot_args.iter().map(String::as_str).collect();
     let (ok, text, err) = graspd(&args);
     assert!(ok, "{err}");
     assert!(text.contains("URControl [5, 11, 0, 0]"), "{text}");
@@ -447,32 +451,14 @@ fn ur5_client_refuses_a_server_with_another_profile() {
 /// `--confirm` shows each program and sends it only after `y` on stdin.
 #[test]
 fn ur5_client_sends_only_what_is_confirmed() {
-    use graspd::ur::controller::SimController;
     use std::io::Write;
-    let Some(cloud) = common::data_file("clouds/krylon.pcd") else {
+    let Some((c, robot_args)) = simulated_robot() else {
         return;
     };
-    let c = SimController::start([0.0, -1.9, 1.9, -1.57, -1.57, 0.0]).unwrap();
-    let (rtde, sec) = (
-        c.rtde_addr.port().to_string(),
-        c.secondary_addr.port().to_string(),
-    );
-    let capture = format!("cp '{}' \"$GRASPD_CAPTURE\"", cloud.display());
     let run = |answer: &str| {
         let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
-            .args([
-                "ur5",
-                "--robot-host",
-                "127.0.0.1",
-                "--rtde-port",
-                &rtde,
-                "--secondary-port",
-                &sec,
-                "--capture-cmd",
-                &capture,
-                "--execute",
-                "--confirm",
-            ])
+            .args(&robot_args)
+            .args(["--execute", "--confirm"])
             .stdin(std::process::Stdio::piped())
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
