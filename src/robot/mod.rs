@@ -135,36 +135,14 @@ impl Chain {
             .collect()
     }
 
-    /// Every joint's origin at `q` and then the tip, base frame, base to tip.
-    pub fn origins(&self, q: &[f64]) -> Vec<nalgebra::Point3<f64>> {
-        let mut t = self.prefix;
-        let mut k = 0;
-        let mut out = Vec::with_capacity(self.joints.len() + 1);
-        for j in &self.joints {
-            t *= j.origin;
-            out.push(nalgebra::Point3::from(t.translation.vector));
-            match j.motion {
-                Motion::Fixed => {}
-                Motion::Revolute { axis } => {
-                    t *= UnitQuaternion::from_axis_angle(&axis, q[k]);
-                    k += 1;
-                }
-                Motion::Prismatic { axis } => {
-                    t *= Translation3::from(axis.into_inner() * q[k]);
-                    k += 1;
-                }
-            }
-        }
-        out.push(nalgebra::Point3::from(t.translation.vector));
-        out
-    }
-
-    /// `base_from_tip` for positions in chain order (as from [`Chain::positions`]).
-    pub fn forward(&self, q: &[f64]) -> Isometry3<f64> {
+    /// Walks the chain at `q`: `at_joint` sees `base_from_joint` of every
+    /// joint (before its own motion); returns `base_from_tip`.
+    fn walk(&self, q: &[f64], mut at_joint: impl FnMut(&Isometry3<f64>)) -> Isometry3<f64> {
         let mut t = self.prefix;
         let mut k = 0;
         for j in &self.joints {
             t *= j.origin;
+            at_joint(&t);
             match j.motion {
                 Motion::Fixed => {}
                 Motion::Revolute { axis } => {
@@ -178,6 +156,21 @@ impl Chain {
             }
         }
         t
+    }
+
+    /// Every joint's origin at `q` and then the tip, base frame, base to tip.
+    pub fn origins(&self, q: &[f64]) -> Vec<nalgebra::Point3<f64>> {
+        let mut out = Vec::with_capacity(self.joints.len() + 1);
+        let tip = self.walk(q, |t| {
+            out.push(nalgebra::Point3::from(t.translation.vector))
+        });
+        out.push(nalgebra::Point3::from(tip.translation.vector));
+        out
+    }
+
+    /// `base_from_tip` for positions in chain order (as from [`Chain::positions`]).
+    pub fn forward(&self, q: &[f64]) -> Isometry3<f64> {
+        self.walk(q, |_| {})
     }
 }
 
