@@ -216,27 +216,20 @@ fn plan_requests_in_every_encoding_survive_damage() {
     .into_iter()
     .enumerate()
     {
-        let req = if by_joints {
-            client::plan_request(
-                "ur5",
-                &v.cloud,
-                encoding,
-                codec,
-                Some((&names, &joints)),
-                None,
-                "m",
-            )
+        let (joint_state, world_from_sensor) = if by_joints {
+            (Some((names.as_slice(), joints.as_slice())), None)
         } else {
-            client::plan_request(
-                "ur5",
-                &v.cloud,
-                encoding,
-                codec,
-                None,
-                Some(&v.world_from_sensor),
-                "m",
-            )
-        }
+            (None, Some(&v.world_from_sensor))
+        };
+        let req = client::plan_request(
+            "ur5",
+            &v.cloud,
+            encoding,
+            codec,
+            joint_state,
+            world_from_sensor,
+            "m",
+        )
         .unwrap();
         let bytes = req.encode_to_vec();
         // The undamaged request goes all the way through.

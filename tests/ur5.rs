@@ -328,29 +328,23 @@ fn bad_options_are_refused_before_anything_moves() {
         panic!("nothing is planned with bad options")
     };
     let robot = graspd::robot::RobotProfile::builtin_ur5();
-    let e = client::run(
-        &robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &options,
-        &mut Log::new(false),
-    )
-    .err()
-    .unwrap();
+    let mut refusal = |options: &Options| {
+        client::run(
+            &robot,
+            &mut arm,
+            &mut capture,
+            &mut call,
+            options,
+            &mut Log::new(false),
+        )
+        .err()
+        .unwrap()
+    };
+    let e = refusal(&options);
     assert!(e.contains("--joint-speed 3") && e.contains("≤ 1"), "{e}");
     options.limits.joint_speed = 0.25;
     options.gripper_close = "a\nb".into();
-    let e = client::run(
-        &robot,
-        &mut arm,
-        &mut capture,
-        &mut call,
-        &options,
-        &mut Log::new(false),
-    )
-    .err()
-    .unwrap();
+    let e = refusal(&options);
     assert!(e.contains("--gripper-close"), "{e}");
     assert!(c.state().programs.is_empty());
 }
