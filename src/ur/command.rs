@@ -209,6 +209,8 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         if a.addr.is_none() { " (in-process)" } else { "" }
     );
     let mut log = Log::new(true);
+    // The planner call, borrowed by whichever source runs.
+    let mut call = |req| graspd.plan(req);
     let session = if let Some(host) = &a.robot_host {
         let timeout = Duration::from_secs(5);
         let rtde = rtde::Client::connect((host.as_str(), a.rtde_port), 125.0, timeout)
@@ -241,7 +243,6 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
                 return Err("--robot-host needs --capture-cmd or --cloud for the views".into())
             }
         };
-        let mut call = |req| graspd.plan(req);
         client::run(
             &robot,
             &mut arm,
@@ -259,7 +260,6 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
             .map_err(|q: Vec<f64>| format!("--joints: {} values, the UR5 has 6", q.len()))?;
         let mut arm = Arm::Fixed(q);
         let mut capture = read_once(path.clone());
-        let mut call = |req| graspd.plan(req);
         client::run(
             &robot,
             &mut arm,
@@ -276,7 +276,6 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         );
         let mut arm = world.arm()?;
         let mut capture = |_: &mut Log| world.capture();
-        let mut call = |req| graspd.plan(req);
         let s = client::run(
             &world.robot,
             &mut arm,
