@@ -106,6 +106,15 @@ enum Command {
         /// Objects lying on their side instead of standing.
         #[arg(long)]
         lying: bool,
+        /// Instead of the built-ins on the arm: object families with a free
+        /// camera, beside the naive baseline (comma-separated, or `all`:
+        /// blocks, balls, flat, pebbles, lobed, builtins, ycb, ycb_lying).
+        /// `--poses` is then the episodes per family.
+        #[arg(long, value_delimiter = ',')]
+        families: Option<Vec<String>>,
+        /// Planner configuration (TOML) for `--families`.
+        #[arg(long)]
+        config: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -251,7 +260,22 @@ pub fn main() -> ExitCode {
             max_views,
             noise,
             lying,
+            families: Some(families),
+            config,
             json,
+        } => {
+            let _ = (objects, max_views, noise, lying);
+            run_families(families, poses, seed, config.as_deref(), json)
+        }
+        Command::SimBench {
+            objects,
+            poses,
+            seed,
+            max_views,
+            noise,
+            lying,
+            json,
+            ..
         } => {
             let objects =
                 objects.unwrap_or_else(|| Shape::BUILTIN.iter().map(|s| s.to_string()).collect());
@@ -282,6 +306,33 @@ pub fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn run_families(
+    families: Vec<String>,
+    episodes: usize,
+    seed: u64,
+    config: Option<&Path>,
+    json: bool,
+) -> Result<(), String> {
+    let config = load_config(config)?;
+    let families: Vec<String> = if families.iter().any(|f| f == "all") {
+        crate::sim::families::FAMILIES.iter().map(|s| s.to_string()).collect()
+    } else {
+        families
+    };
+    let rows = crate::sim::families::run(&families, episodes, seed, &config)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?);
+    } else {
+        print!("{}", crate::sim::families::table(&rows));
+        for r in &rows {
+            for (why, n) in &r.failures {
+                println!("{}: {n} × {why}", r.family);
+            }
+        }
+    }
+    Ok(())
 }
 
 fn load_config(path: Option<&Path>) -> Result<PlannerConfig, String> {

@@ -51,9 +51,21 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
     let k = (config.gripper.hand_width_m / step + 1e-9).floor() as usize + 1;
     let mut out = Vec::new();
     for run in &zone.runs {
-        if run.len() < k {
+        // A run shorter than the hand is one window when it is the object's
+        // whole extent: every row outside it is a narrow end, not a wide part.
+        let whole = || {
+            contour.rows[..run.start]
+                .iter()
+                .chain(&contour.rows[run.end..])
+                .all(|r| r.width() < config.search.min_width_m)
+        };
+        let k = if run.len() >= k {
+            k
+        } else if config.search.short_runs && run.len() >= 3 && whole() {
+            run.len()
+        } else {
             continue;
-        }
+        };
         for s in run.start..=run.end - k {
             let rows = &contour.rows[s..s + k];
             let measured: Vec<_> = rows.iter().filter(|r| !r.bridged).collect();
@@ -106,9 +118,17 @@ pub struct Xoz {
     pub right_points: usize,
 }
 
-/// Stage G: boundary depths of `window` from object-frame `points`.
-pub fn xoz(window: &Window, contour: &Contour, points: &[Point3<f64>], band: f64) -> Option<Xoz> {
-    let (mut s1, mut n1, mut s2, mut n2) = (0.0, 0usize, 0.0, 0usize);
+/// Stage G: boundary depths of `window` from object-frame `points`. With
+/// `common_band`, each side's mean is taken over the depths both sides were
+/// seen at (when they overlap at all).
+pub fn xoz(
+    window: &Window,
+    contour: &Contour,
+    points: &[Point3<f64>],
+    band: f64,
+    common_band: bool,
+) -> Option<Xoz> {
+    let (mut left, mut right) = (Vec::new(), Vec::new());
     let mut z_front = f64::NEG_INFINITY;
     for p in points {
         let Some(n) = contour.row_index(p.y) else {
@@ -120,18 +140,40 @@ pub fn xoz(window: &Window, contour: &Contour, points: &[Point3<f64>], band: f64
         z_front = z_front.max(p.z);
         let row = &contour.rows[n];
         if p.x <= row.left + band {
-            s1 += p.z;
-            n1 += 1;
+            left.push(p.z);
         }
         if p.x >= row.right - band {
-            s2 += p.z;
-            n2 += 1;
+            right.push(p.z);
         }
     }
-    if n1 == 0 || n2 == 0 {
+    if left.is_empty() || right.is_empty() {
         return None;
     }
-    let (z1, z2) = (s1 / n1 as f64, s2 / n2 as f64);
+    let (n1, n2) = (left.len(), right.len());
+    let range = |v: &[f64]| {
+        v.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), z| {
+                (lo.min(*z), hi.max(*z))
+            })
+    };
+    let mean_within = |v: &[f64], lo: f64, hi: f64| {
+        let (s, n) = v
+            .iter()
+            .filter(|z| (lo..=hi).contains(*z))
+            .fold((0.0, 0usize), |(s, n), z| (s + z, n + 1));
+        s / n.max(1) as f64
+    };
+    let ((lo1, hi1), (lo2, hi2)) = (range(&left), range(&right));
+    let (lo, hi) = (lo1.max(lo2), hi1.min(hi2));
+    let (z1, z2) = if common_band && lo <= hi {
+        (mean_within(&left, lo, hi), mean_within(&right, lo, hi))
+    } else {
+        let all = (f64::NEG_INFINITY, f64::INFINITY);
+        (
+            mean_within(&left, all.0, all.1),
+            mean_within(&right, all.0, all.1),
+        )
+    };
     Some(Xoz {
         z1_m: z1,
         z2_m: z2,
@@ -218,7 +260,13 @@ pub fn evaluate(
             verdict,
         };
     }
-    let Some(x) = xoz(&window, contour, object, config.search.boundary_band_m) else {
+    let Some(x) = xoz(
+        &window,
+        contour,
+        object,
+        config.search.boundary_band_m,
+        config.search.xoz_common_band,
+    ) else {
         return Evaluated {
             window,
             xoz: None,
@@ -240,7 +288,19 @@ pub fn evaluate(
     let opening_m = (window.width_max_m + 2.0 * g.clearance_m).min(g.max_opening_m);
     let silhouette = (x.z1_m + x.z2_m) / 2.0;
     let palm = x.z_front_m + g.clearance_m;
-    let tcp_z = palm - g.finger_depth_m / 2.0;
+    let mut tcp_z = palm - g.finger_depth_m / 2.0;
+    if config.approach.stop_above_table {
+        if let Some(lift) = table_lift(
+            &HandInObject {
+                tcp: [window.x_center_m, window.y_center_m, tcp_z],
+                opening_m,
+            },
+            obstacles,
+            config,
+        ) {
+            tcp_z += lift;
+        }
+    }
     let hand = HandInObject {
         tcp: [window.x_center_m, window.y_center_m, tcp_z],
         opening_m,
@@ -310,6 +370,27 @@ fn swept_hand(hand: &HandInObject, config: &PlannerConfig) -> [ObjBox; 3] {
         hi: Vector3::new(cx + outer, cy + half_w, z_hi),
     };
     [finger(-1.0), finger(1.0), palm]
+}
+
+/// How far to back the hand off along its approach (+Z) so that every
+/// finger corner clears the table by `collision.table_clearance_m`; `None`
+/// when it already does, or when the approach runs along the table (backing
+/// off would not raise the fingers).
+fn table_lift(hand: &HandInObject, obstacles: &Obstacles<'_>, config: &PlannerConfig) -> Option<f64> {
+    let table = obstacles.table?;
+    let rise = table
+        .normal
+        .dot(&(obstacles.world_from_object.rotation * Vector3::z()));
+    if rise < 0.2 {
+        return None;
+    }
+    let lowest = swept_hand(hand, config)
+        .iter()
+        .flat_map(|b| b.corners().collect::<Vec<_>>())
+        .map(|c| table.distance(&(obstacles.world_from_object * c)))
+        .fold(f64::INFINITY, f64::min);
+    let short = config.collision.table_clearance_m - lowest;
+    (short > 0.0).then(|| (short + 1e-6) / rise)
 }
 
 fn check_hand(hand: &HandInObject, obstacles: &Obstacles<'_>, config: &PlannerConfig) -> Verdict {

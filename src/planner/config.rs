@@ -15,6 +15,28 @@ pub struct PlannerConfig {
     pub collision: CollisionConfig,
     pub next_view: NextViewConfig,
     pub target: TargetConfig,
+    pub approach: ApproachConfig,
+}
+
+impl PlannerConfig {
+    /// The paper's planner as published: one frame (approach from the
+    /// sensor's side), the target nearest the optical axis only, the table
+    /// margin at the RANSAC threshold, windows no shorter than the hand, and
+    /// fingers that must reach their full depth. `examples/paper.toml` is the
+    /// same as a file.
+    pub fn paper() -> Self {
+        let mut c = Self::default();
+        c.approach = ApproachConfig::paper();
+        c.isolate.table_margin_m = Some(c.isolate.ransac_threshold_m);
+        c.isolate.min_cluster_points = 80;
+        c.isolate.min_object_extent_m = 0.02;
+        c.isolate.min_object_height_m = 0.0;
+        c.sensor.min_range_m = 0.5;
+        c.search.short_runs = false;
+        c.search.xoz_common_band = false;
+        c.target.candidates = 1;
+        c
+    }
 }
 
 /// The two-finger gripper. Defaults: the class of gripper the paper used for
@@ -62,7 +84,7 @@ pub struct SensorConfig {
 impl Default for SensorConfig {
     fn default() -> Self {
         Self {
-            min_range_m: 0.5,
+            min_range_m: 0.4,
             max_range_m: 3.5,
         }
     }
@@ -118,6 +140,15 @@ pub struct IsolateConfig {
     /// Largest gap between a cluster's lowest point and the table [m]:
     /// objects stand on the table.
     pub support_gap_m: f64,
+    /// Points higher than this above the table plane are object points [m].
+    /// Unset: three standard deviations of the table's own points about the
+    /// fitted plane, kept within [4 mm, `ransac_threshold_m`] — so a 1.5 cm
+    /// block keeps most of its height on a clean table. The paper's value is
+    /// the RANSAC threshold.
+    pub table_margin_m: Option<f64>,
+    /// Least height of a cluster's highest point above the table [m]: a
+    /// bump of table noise is not an object.
+    pub min_object_height_m: f64,
 }
 
 impl Default for IsolateConfig {
@@ -132,12 +163,14 @@ impl Default for IsolateConfig {
             max_planes: 3,
             min_table_points: 2000,
             cluster_tolerance_m: 0.015,
-            min_cluster_points: 80,
+            min_cluster_points: 20,
             max_object_extent_m: 0.40,
-            min_object_extent_m: 0.02,
+            min_object_extent_m: 0.01,
             max_object_height_m: 0.50,
             max_object_distance_m: 1.5,
             support_gap_m: 0.03,
+            table_margin_m: None,
+            min_object_height_m: 0.008,
         }
     }
 }
@@ -163,6 +196,15 @@ pub struct SearchConfig {
     pub center_weight_rad_per_m: f64,
     /// Most alternatives returned beside the best grasp.
     pub max_alternatives: u32,
+    /// A graspable run shorter than the hand is one window when it is the
+    /// object's whole extent along Y (a 2 cm block under a 4 cm pad); the
+    /// paper requires a run at least as long as the hand.
+    pub short_runs: bool,
+    /// Stage G compares the two sides' boundary depths over the depth band
+    /// both sides were seen in, so a side seen deeper (a box's front face
+    /// from above) does not fail a grasp on parallel walls; the paper takes
+    /// each side's mean over all its boundary points.
+    pub xoz_common_band: bool,
 }
 
 impl Default for SearchConfig {
@@ -175,6 +217,8 @@ impl Default for SearchConfig {
             boundary_band_m: 0.006,
             center_weight_rad_per_m: 0.1,
             max_alternatives: 5,
+            short_runs: true,
+            xoz_common_band: true,
         }
     }
 }
@@ -234,13 +278,98 @@ pub enum TargetSelect {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TargetConfig {
+    /// The order candidate objects are tried in.
     pub select: TargetSelect,
+    /// How many candidate objects are tried, in `select` order; the answer
+    /// is the first one that can be grasped (a next view is asked for the
+    /// preferred one only when none can). 1 = the paper: the preferred
+    /// object or nothing.
+    pub candidates: u32,
 }
 
 impl Default for TargetConfig {
     fn default() -> Self {
         Self {
             select: TargetSelect::NearestOpticalAxis,
+            candidates: 4,
+        }
+    }
+}
+
+/// Beyond the paper: the approach frames stages C–G are run in. The paper
+/// has one, Z from the object towards the sensor; from 30–70° above the
+/// table its fingers reach into the table for anything lower than the
+/// finger depth. The extra frames reuse the same points and stages.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ApproachConfig {
+    /// The paper's frame (Z towards the sensor, Y the principal axis).
+    pub view: bool,
+    /// Approach from above, against the table normal; Y the footprint's
+    /// principal axis.
+    pub top_down: bool,
+    /// Frames tilted between the view ray and the vertical, evenly spaced.
+    pub tilted: u32,
+    /// Horizontal approaches around the object's vertical axis: one from
+    /// the sensor's side and, for n > 1, n − 1 more spread over ±90° of it.
+    pub side: u32,
+    /// Also run each frame turned a quarter turn about its approach, closing
+    /// across the other axis (a cube, a mug whose principal axis runs across
+    /// the rim).
+    pub both_axes: bool,
+    /// In the frames beyond the paper's, the contour is drawn from the
+    /// points the fingers can reach (within a finger depth of the object's
+    /// front), not the whole projection.
+    pub reach_band: bool,
+    /// Where the fingertips would go into the table, the hand stops short
+    /// of it (it is backed off along the approach) as long as the pads
+    /// still reach the sides; the paper rejects the window.
+    pub stop_above_table: bool,
+    /// Ranking across frames: score per unit of |Z1 − Z2| / Z_max [rad].
+    pub z_diff_weight_rad: f64,
+    /// Ranking: score per unit of how far a contact side or the approach
+    /// faces away from the sensor, i.e. was not seen [rad].
+    pub unseen_weight_rad: f64,
+    /// Ranking: score per unit of (1 − cos) of the approach's tilt from
+    /// vertical [rad]: from above, the lift pulls along the approach and the
+    /// arm stays clear of the table.
+    pub tilt_weight_rad: f64,
+    /// Ranking: score per unit of |X · up|, the closing axis's slope: the
+    /// walls of things on a table are near vertical, so a sloping closing
+    /// axis meets them at a slant [rad].
+    pub level_weight_rad: f64,
+}
+
+impl Default for ApproachConfig {
+    fn default() -> Self {
+        Self {
+            view: true,
+            top_down: true,
+            tilted: 2,
+            side: 3,
+            both_axes: true,
+            reach_band: true,
+            stop_above_table: true,
+            z_diff_weight_rad: 0.05,
+            unseen_weight_rad: 0.15,
+            tilt_weight_rad: 0.05,
+            level_weight_rad: 0.3,
+        }
+    }
+}
+
+impl ApproachConfig {
+    /// The paper: the view frame only.
+    pub fn paper() -> Self {
+        Self {
+            view: true,
+            top_down: false,
+            tilted: 0,
+            side: 0,
+            both_axes: false,
+            reach_band: false,
+            stop_above_table: false,
+            ..Self::default()
         }
     }
 }
@@ -365,6 +494,10 @@ impl PlannerConfig {
             100.0,
         )?;
         non_negative("isolate.support_gap_m", i.support_gap_m, 1.0)?;
+        if let Some(m) = i.table_margin_m {
+            positive("isolate.table_margin_m", m, 0.2)?;
+        }
+        non_negative("isolate.min_object_height_m", i.min_object_height_m, 10.0)?;
         if i.cluster_tolerance_m < i.voxel_size_m {
             return Err(out_of_range(
                 "isolate.cluster_tolerance_m",
@@ -401,6 +534,21 @@ impl PlannerConfig {
             self.collision.table_clearance_m,
             1.0,
         )?;
+        count("target.candidates", self.target.candidates, 1, 64)?;
+        let a = &self.approach;
+        if !(a.view || a.top_down || a.tilted > 0 || a.side > 0) {
+            return Err(out_of_range(
+                "approach.view",
+                0.0,
+                "at least one approach frame must be on (view, top_down, tilted or side)",
+            ));
+        }
+        count("approach.tilted", a.tilted, 0, 16)?;
+        count("approach.side", a.side, 0, 16)?;
+        non_negative("approach.z_diff_weight_rad", a.z_diff_weight_rad, 100.0)?;
+        non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
+        non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
+        non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;
@@ -425,6 +573,24 @@ mod tests {
         c.validate().unwrap();
         let text = toml::to_string(&c).unwrap();
         assert_eq!(PlannerConfig::from_toml(&text).unwrap(), c);
+    }
+
+    #[test]
+    fn the_paper_preset_is_valid_and_matches_its_file() {
+        let c = PlannerConfig::paper();
+        c.validate().unwrap();
+        let file = include_str!("../../examples/paper.toml");
+        assert_eq!(PlannerConfig::from_toml(file).unwrap(), c);
+        assert_ne!(c, PlannerConfig::default());
+    }
+
+    #[test]
+    fn no_approach_frame_is_refused() {
+        let e = PlannerConfig::from_toml(
+            "[approach]\nview = false\ntop_down = false\ntilted = 0\nside = 0\n",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("approach.view"), "{e}");
     }
 
     #[test]

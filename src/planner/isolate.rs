@@ -65,6 +65,11 @@ pub struct Isolated {
     pub object: Vec<Point3<f64>>,
     /// Every other non-table voxel (other objects, clutter): obstacles.
     pub obstacles: Vec<Point3<f64>>,
+    /// The other candidate objects, in `target.select` order after the
+    /// target (at most `target.candidates − 1`), as voxel centroids.
+    pub others: Vec<Vec<Point3<f64>>>,
+    /// Height above the table plane from which points were object points [m].
+    pub table_margin_m: f64,
     pub counts: IsolateCounts,
     /// Voxel keys of the target, for mapping back to input points.
     target_keys: Vec<u64>,
@@ -185,6 +190,19 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 break;
             };
             let plane = plane.facing(&origin);
+            let margin = cfg.table_margin_m.unwrap_or_else(|| {
+                // 3σ of the sample's inliers about the plane, within [4 mm, threshold].
+                let (mut s2, mut n) = (0.0, 0usize);
+                for p in &sample {
+                    let d = plane.distance(p);
+                    if d.abs() <= cfg.ransac_threshold_m {
+                        s2 += d * d;
+                        n += 1;
+                    }
+                }
+                let sigma = if n > 0 { (s2 / n as f64).sqrt() } else { 0.0 };
+                (3.0 * sigma).clamp(0.004_f64.min(cfg.ransac_threshold_m), cfg.ransac_threshold_m)
+            });
             // No point farther than reach + extent can belong to a reachable
             // object: leave the background out of voxels and clusters.
             let far2 = (cfg.max_object_distance_m + cfg.max_object_extent_m).powi(2);
@@ -195,7 +213,8 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 let d = plane.distance(&p);
                 if d.abs() <= cfg.ransac_threshold_m {
                     inliers += 1;
-                } else if d > 0.0
+                }
+                if d > margin
                     && d <= cfg.max_object_height_m
                     && (p - origin).norm_squared() <= far2
                 {
@@ -212,26 +231,31 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 .filter(|c| is_object_sized(c, &voxels, cfg))
                 .filter(|c| within_reach(c, &voxels, &origin, cfg))
                 .filter(|c| {
-                    let lowest = c
-                        .iter()
-                        .map(|&i| plane.distance(&voxels[i].0))
-                        .fold(f64::INFINITY, f64::min);
+                    let (lowest, highest) = c.iter().map(|&i| plane.distance(&voxels[i].0)).fold(
+                        (f64::INFINITY, f64::NEG_INFINITY),
+                        |(lo, hi), d| (lo.min(d), hi.max(d)),
+                    );
                     lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
+                        && highest >= cfg.min_object_height_m
                 })
                 .collect();
-            if let Some(target) = select(&candidates, &voxels, &origin, &axis, config) {
+            let ordered = select(&candidates, &voxels, &origin, &axis, config);
+            if let Some((target, others)) = ordered.split_first() {
                 counts.table_inliers = inliers;
                 counts.above_table = above.len();
                 counts.voxels = voxels.len();
                 counts.clusters = clusters.len();
-                return Ok(finish(
+                let mut isolated = finish(
                     Segmentation::Table,
                     Some(Table { plane, inliers }),
                     target,
+                    others,
                     &voxels,
                     counts,
                     cfg.voxel_size_m,
-                ));
+                );
+                isolated.table_margin_m = margin;
+                return Ok(isolated);
             }
             let rest: Vec<u32> = pool
                 .iter()
@@ -288,11 +312,12 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         .collect();
     counts.voxels = voxels.len();
     counts.clusters = clusters.len();
-    match select(&candidates, &voxels, &origin, &axis, config) {
-        Some(target) => Ok(finish(
+    match select(&candidates, &voxels, &origin, &axis, config).split_first() {
+        Some((target, others)) => Ok(finish(
             Segmentation::Segmented,
             None,
             target,
+            others,
             &voxels,
             counts,
             cfg.voxel_size_m,
@@ -315,6 +340,7 @@ fn finish(
     segmentation: Segmentation,
     table: Option<Table>,
     target: &[usize],
+    others: &[&Vec<usize>],
     voxels: &[(Point3<f64>, u64)],
     mut counts: IsolateCounts,
     voxel_size_m: f64,
@@ -336,6 +362,11 @@ fn finish(
         table,
         object,
         obstacles,
+        others: others
+            .iter()
+            .map(|c| c.iter().map(|&i| voxels[i].0).collect())
+            .collect(),
+        table_margin_m: 0.0,
         counts,
         target_keys: target.iter().map(|&i| voxels[i].1).collect(),
         voxel_size_m,
@@ -388,13 +419,14 @@ fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &Isola
     e[0] <= cfg.max_object_extent_m && e[1] >= cfg.min_object_extent_m
 }
 
+/// The candidates in `target.select` order, at most `target.candidates`.
 fn select<'a>(
     candidates: &[&'a Vec<usize>],
     voxels: &[(Point3<f64>, u64)],
     origin: &Point3<f64>,
     axis: &Unit<Vector3<f64>>,
     config: &PlannerConfig,
-) -> Option<&'a Vec<usize>> {
+) -> Vec<&'a Vec<usize>> {
     let score = |c: &Vec<usize>| -> f64 {
         let n = c.len() as f64;
         let centroid =
@@ -408,10 +440,14 @@ fn select<'a>(
             TargetSelect::Largest => -n,
         }
     };
-    candidates
-        .iter()
-        .copied()
-        .min_by(|a, b| score(a).total_cmp(&score(b)))
+    let mut scored: Vec<(f64, &'a Vec<usize>)> =
+        candidates.iter().map(|c| (score(c), *c)).collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored
+        .into_iter()
+        .take(config.target.candidates.max(1) as usize)
+        .map(|(_, c)| c)
+        .collect()
 }
 
 /// Packs a voxel index triple into one key (21 bits per axis).

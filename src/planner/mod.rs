@@ -8,6 +8,7 @@
 //! Input points are in the cloud's own frame; `world_from_sensor` places the
 //! sensor in the world, and every pose in the answer is in the world frame.
 
+pub mod approach;
 pub mod balance;
 pub mod config;
 pub mod contour;
@@ -49,6 +50,8 @@ pub struct Trace {
     pub chosen: Option<usize>,
     /// Table plane in the object frame, as `[nx, ny, nz, d]`.
     pub table_in_object: Option<[f64; 4]>,
+    /// The approach frame drawn (the winning one, else the paper's).
+    pub frame: String,
 }
 
 /// Plans a grasp (or the next view) for the object in `cloud`.
@@ -191,11 +194,44 @@ fn plan_inner(
     }
     d.to_world_ms = ms(t);
 
-    // C. Object frame.
-    let t = Instant::now();
+    // C–G, per candidate object in preference order, in every approach frame.
     let up = table.map_or(Vector3::z(), |p| p.normal.into_inner());
-    let Some(frame) = object_frame::object_frame(&object_world, &sensor_world, &up) else {
-        d.object_frame_ms = ms(t);
+    let mut scene_world = obstacles_world;
+    scene_world.extend_from_slice(&object_world);
+    let targets: Vec<Vec<Point3<f64>>> = std::iter::once(object_world)
+        .chain(
+            isolated
+                .others
+                .iter()
+                .map(|o| o.iter().map(|p| world_from_cloud * p).collect()),
+        )
+        .collect();
+    let mut first: Option<TargetSearch> = None;
+    for (rank, target) in targets.iter().enumerate() {
+        let t = Instant::now();
+        let Some(s) = search_target(
+            target,
+            &scene_world,
+            table.as_ref(),
+            &sensor_world,
+            &up,
+            rank,
+            isolated.segmentation,
+            config,
+            &mut d,
+        ) else {
+            d.object_frame_ms += ms(t);
+            continue;
+        };
+        d.objects_tried = rank + 1;
+        if s.ranked.is_empty() {
+            first.get_or_insert(s);
+            continue;
+        }
+        let result = grasp_answer(&s, targets.len(), config, &mut d, trace.as_deref_mut());
+        return answer(result.0, result.1, Some(s.info.clone()), d);
+    }
+    let Some(s) = first else {
         return answer(
             Outcome::NoGrasp,
             "object frame undefined: too few points or the sensor sits at the object's centroid"
@@ -204,167 +240,440 @@ fn plan_inner(
             d,
         );
     };
-    let object_from_world = frame.world_from_object.inverse();
-    let object: Vec<Point3<f64>> = object_world.iter().map(|p| object_from_world * p).collect();
-    let mut scene_points: Vec<Point3<f64>> = obstacles_world
-        .iter()
-        .map(|p| object_from_world * p)
-        .collect();
-    scene_points.extend_from_slice(&object);
-    let info = object_info(&frame, &object, isolated.segmentation, table.as_ref());
-    d.object_frame_ms = ms(t);
-    if let Some(tr) = trace.as_deref_mut() {
-        tr.projected = object.iter().map(|p| [p.x, p.y]).collect();
-        tr.projected_z = object.iter().map(|p| p.z).collect();
-        tr.table_in_object = table.map(|p| {
-            let n = object_from_world.rotation * p.normal;
-            [
-                n.x,
-                n.y,
-                n.z,
-                p.offset - p.normal.dot(&frame.world_from_object.translation.vector),
-            ]
-        });
+    let (outcome, reason) = no_grasp_answer(&s, &view_pose, targets.len(), config, &mut d);
+    if let Some(tr) = trace {
+        s.fill_trace(0, tr);
     }
+    answer(outcome, reason, Some(s.info.clone()), d)
+}
 
+/// Stages D–G in one approach frame.
+struct FrameSearch {
+    candidate: approach::Candidate,
+    /// The points stages D–G ran on, in this frame (the reach band).
+    object: Vec<Point3<f64>>,
+    contour: Option<Contour>,
+    zone: Option<Zone>,
+    evaluated: Vec<Evaluated>,
+    counts: WindowCounts,
+    /// The table in this frame, as `[nx, ny, nz, d]`.
+    table_in_object: Option<[f64; 4]>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct WindowCounts {
+    xoz_failed: usize,
+    too_deep: usize,
+    not_parallel: usize,
+    colliding: usize,
+    table: usize,
+    cloud: usize,
+}
+
+/// Stages C–G for one object: every frame, and the accepted windows ranked
+/// across them.
+struct TargetSearch {
+    frames: Vec<FrameSearch>,
+    /// Accepted windows as (frame, index in its `evaluated`, rank score),
+    /// best first.
+    ranked: Vec<(usize, usize, f64)>,
+    info: ObjectInfo,
+    /// Where the object was, for the reason text.
+    rank: usize,
+}
+
+impl TargetSearch {
+    fn fill_trace(&self, frame: usize, tr: &mut Trace) {
+        let f = &self.frames[frame];
+        tr.frame = f.candidate.name.clone();
+        tr.projected = f.object.iter().map(|p| [p.x, p.y]).collect();
+        tr.projected_z = f.object.iter().map(|p| p.z).collect();
+        tr.contour = f.contour.clone();
+        tr.zone = f.zone.clone();
+        tr.evaluated = f.evaluated.clone();
+        tr.table_in_object = f.table_in_object;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn search_target(
+    target: &[Point3<f64>],
+    scene_world: &[Point3<f64>],
+    table: Option<&geom::Plane>,
+    sensor_world: &Point3<f64>,
+    up: &Vector3<f64>,
+    rank: usize,
+    segmentation: Segmentation,
+    config: &PlannerConfig,
+    d: &mut Diagnostics,
+) -> Option<TargetSearch> {
+    let t = Instant::now();
+    let view = object_frame::object_frame(target, sensor_world, up)?;
+    let candidates = approach::candidates(&view, target, sensor_world, up, &config.approach);
+    let info = object_info(&view, target, segmentation, table, rank);
+    // Only scene points the hand could reach from any frame matter.
+    let centroid = Point3::from(view.world_from_object.translation.vector);
+    let radius = target
+        .iter()
+        .map(|p| (p - centroid).norm())
+        .fold(0.0, f64::max);
+    let g = &config.gripper;
+    let reach = radius + g.max_opening_m + g.finger_thickness_m + g.finger_depth_m + g.pregrasp_distance_m;
+    let near: Vec<Point3<f64>> = scene_world
+        .iter()
+        .filter(|p| (*p - centroid).norm_squared() <= reach * reach)
+        .copied()
+        .collect();
+    d.object_frame_ms += ms(t);
+    let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
+    let wanted = 1 + config.search.max_alternatives as usize;
+    let mut frames = Vec::with_capacity(candidates.len());
+    let mut ranked = Vec::new();
+    for candidate in candidates {
+        let f = search_frame(candidate, target, &near, table, config, d);
+        let fr = &f.candidate.frame;
+        let unseen = fr.x().dot(&to_sensor).abs() + (-fr.z().dot(&to_sensor)).max(0.0);
+        let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);
+        let slope = fr.x().dot(up).abs();
+        let a = &config.approach;
+        for (k, e) in f.evaluated.iter().enumerate() {
+            if e.verdict != Verdict::Accepted {
+                continue;
+            }
+            let z = e.xoz.map_or(0.0, |x| x.z_diff_m) / config.search.z_diff_max_m;
+            let score = e.window.score
+                + a.z_diff_weight_rad * z
+                + a.unseen_weight_rad * unseen
+                + a.tilt_weight_rad * tilt
+                + a.level_weight_rad * slope;
+            ranked.push((frames.len(), k, score));
+        }
+        d.frames_searched += 1;
+        frames.push(f);
+    }
+    ranked.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
+    ranked.truncate(wanted);
+    Some(TargetSearch {
+        frames,
+        ranked,
+        info,
+        rank,
+    })
+}
+
+fn search_frame(
+    candidate: approach::Candidate,
+    target: &[Point3<f64>],
+    scene_world: &[Point3<f64>],
+    table: Option<&geom::Plane>,
+    config: &PlannerConfig,
+    d: &mut Diagnostics,
+) -> FrameSearch {
+    let frame = &candidate.frame;
+    let object_from_world = frame.world_from_object.inverse();
+    let mut object: Vec<Point3<f64>> = target.iter().map(|p| object_from_world * p).collect();
+    let g = &config.gripper;
+    if config.approach.reach_band && !candidate.is_view {
+        // Only what the pads can reach decides the contour.
+        let front = object.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+        let deepest = front + g.clearance_m - g.finger_depth_m;
+        object.retain(|p| p.z >= deepest);
+    }
+    let table_in_object = table.map(|p| {
+        let n = object_from_world.rotation * p.normal;
+        [
+            n.x,
+            n.y,
+            n.z,
+            p.offset - p.normal.dot(&frame.world_from_object.translation.vector),
+        ]
+    });
+    let mut out = FrameSearch {
+        candidate: candidate.clone(),
+        object: Vec::new(),
+        contour: None,
+        zone: None,
+        evaluated: Vec::new(),
+        counts: WindowCounts::default(),
+        table_in_object,
+    };
     // D. Contour on XOY.
     let t = Instant::now();
     let Some(contour) = contour::contour(&object, config.search.row_step_m) else {
-        return answer(Outcome::NoGrasp, "empty object".into(), Some(info), d);
+        out.object = object;
+        return out;
     };
-    d.contour_ms = ms(t);
-    d.contour_rows = contour.rows.len();
-
+    d.contour_ms += ms(t);
     // E. Graspable zone.
     let t = Instant::now();
-    let g = &config.gripper;
     let zone = zone::graspable_zone(
         &contour,
         config.search.min_width_m,
         g.max_opening_m - 2.0 * g.clearance_m,
     );
-    d.zone_ms = ms(t);
-    d.graspable_rows = zone.graspable_rows();
-
+    d.zone_ms += ms(t);
     // F + G. Force balance on XOY, then XOZ and the hand checks.
     let t = Instant::now();
-    let ranked = balance::windows(&contour, &zone, config);
-    d.windows = ranked.len();
+    let scene_points: Vec<Point3<f64>> = scene_world.iter().map(|p| object_from_world * p).collect();
     let obstacles = Obstacles {
         world_from_object: &frame.world_from_object,
-        table: table.as_ref(),
+        table,
         points: &scene_points,
     };
     let wanted = 1 + config.search.max_alternatives as usize;
-    let mut evaluated: Vec<Evaluated> = Vec::new();
-    let mut accepted: Vec<usize> = Vec::new();
-    for w in ranked {
+    let mut accepted = 0;
+    for w in balance::windows(&contour, &zone, config) {
         let e = balance::evaluate(w, &contour, &object, &obstacles, config);
+        let c = &mut out.counts;
         match e.verdict {
-            Verdict::Accepted => accepted.push(evaluated.len()),
-            Verdict::XozFailed { .. } => d.windows_xoz_failed += 1,
-            Verdict::FingersTooShort { .. } => d.windows_too_deep += 1,
-            Verdict::NotParallel { .. } => d.windows_not_parallel += 1,
-            _ => d.windows_colliding += 1,
+            Verdict::Accepted => accepted += 1,
+            Verdict::XozFailed { .. } => c.xoz_failed += 1,
+            Verdict::FingersTooShort { .. } => c.too_deep += 1,
+            Verdict::NotParallel { .. } => c.not_parallel += 1,
+            Verdict::Table { .. } => {
+                c.table += 1;
+                c.colliding += 1
+            }
+            Verdict::Cloud { .. } => {
+                c.cloud += 1;
+                c.colliding += 1
+            }
+            Verdict::NoBoundary => c.colliding += 1,
         }
-        evaluated.push(e);
-        if accepted.len() >= wanted {
+        out.evaluated.push(e);
+        if accepted >= wanted {
             break;
         }
     }
-    d.balance_ms = ms(t);
+    d.balance_ms += ms(t);
+    out.object = object;
+    out.contour = Some(contour);
+    out.zone = Some(zone);
+    out
+}
 
-    let result = if let Some(&best) = accepted.first() {
-        let grasps: Vec<Grasp> = accepted
-            .iter()
-            .map(|&k| to_grasp(&evaluated[k], &frame, config))
-            .collect();
-        let grasp = grasps[0].clone();
-        let reason = format!(
-            "grasp across the object's X at y = {:+.3} m: δ = {:.4} rad, |Z1 − Z2| = {:.4} m, opening {:.3} m; \
-             {} of {} windows evaluated were accepted",
-            evaluated[best].window.y_center_m,
-            grasp.delta_rad,
-            grasp.z_diff_m,
-            grasp.opening_m,
-            accepted.len(),
-            evaluated.len()
-        );
-        if let Some(tr) = trace.as_deref_mut() {
-            tr.chosen = Some(best);
-        }
-        answer(
-            Outcome::Grasp {
-                grasp,
-                alternatives: grasps[1..].to_vec(),
-            },
-            reason,
-            Some(info),
-            d,
+/// The best accepted window of `s` as the answer.
+fn grasp_answer(
+    s: &TargetSearch,
+    objects: usize,
+    config: &PlannerConfig,
+    d: &mut Diagnostics,
+    trace: Option<&mut Trace>,
+) -> (Outcome, String) {
+    let grasps: Vec<Grasp> = s
+        .ranked
+        .iter()
+        .map(|&(f, k, score)| {
+            let fr = &s.frames[f];
+            let mut g = to_grasp(&fr.evaluated[k], &fr.candidate.frame, config);
+            g.score = score;
+            g.approach = fr.candidate.name.clone();
+            g
+        })
+        .collect();
+    let (bf, bk, _) = s.ranked[0];
+    let best = &s.frames[bf];
+    fill_window_counts(d, best);
+    let grasp = grasps[0].clone();
+    let accepted_frames = s
+        .frames
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| s.ranked.iter().any(|r| r.0 == *i))
+        .count();
+    let others = frame_failures(s);
+    let object = if objects > 1 {
+        format!(
+            "object {} of {} candidates (centroid {:.3}, {:.3}, {:.3} m); ",
+            s.rank + 1,
+            objects,
+            s.info.centroid_m[0],
+            s.info.centroid_m[1],
+            s.info.centroid_m[2]
         )
     } else {
-        let trigger = if zone.graspable_rows() == 0 {
-            Some(Trigger::NoGraspableRow)
-        } else if evaluated.is_empty() {
-            Some(Trigger::ZoneShorterThanHand)
-        } else if d.windows_xoz_failed > 0 {
-            Some(Trigger::XozFailed)
-        } else if d.windows_too_deep > 0 {
-            Some(Trigger::TooDeep)
-        } else if d.windows_not_parallel > 0 {
-            Some(Trigger::XoyFailed)
+        String::new()
+    };
+    let reason = format!(
+        "{object}grasp from the {} frame across its X at y = {:+.3} m: δ = {:.4} rad, |Z1 − Z2| = {:.4} m, \
+         opening {:.3} m; {} of {} frames had an accepted window{}",
+        best.candidate.name,
+        best.evaluated[bk].window.y_center_m,
+        grasp.delta_rad,
+        grasp.z_diff_m,
+        grasp.opening_m,
+        accepted_frames,
+        s.frames.len(),
+        if others.is_empty() {
+            String::new()
         } else {
-            None
-        };
-        match trigger {
-            None => {
-                let reason = format!(
-                    "all {} windows of graspable rows were rejected by the hand checks (table, cloud): {}",
-                    evaluated.len(),
-                    summarize_rejections(&evaluated)
-                );
-                answer(Outcome::NoGrasp, reason, Some(info), d)
-            }
-            Some(trigger) => {
-                let t = Instant::now();
-                let plane_points: Vec<Point3<f64>> = match evaluated.first() {
-                    Some(e) => object
-                        .iter()
-                        .filter(|p| {
-                            contour
-                                .row_index(p.y)
-                                .is_some_and(|n| e.window.rows.contains(&n))
-                        })
-                        .copied()
-                        .collect(),
-                    None => object.clone(),
-                };
-                let nv = next_view::next_view(&plane_points, &frame, &view_pose, config)
-                    .or_else(|| next_view::next_view(&object, &frame, &view_pose, config));
-                d.next_view_ms = ms(t);
-                match nv {
-                    Some(nv) => {
-                        let why = trigger_reason(trigger, &contour, &zone, &evaluated, config);
-                        let reason = format!("{why}; {}", rule_reason(&nv, config));
-                        let next_view = NextView::new(&nv, trigger);
-                        answer(Outcome::NextView { next_view }, reason, Some(info), d)
-                    }
-                    None => answer(
-                        Outcome::NoGrasp,
-                        "no grasp and no main plane to choose a next view from".into(),
-                        Some(info),
-                        d,
-                    ),
+            format!(" (the others: {others})")
+        }
+    );
+    if let Some(tr) = trace {
+        s.fill_trace(bf, tr);
+        tr.chosen = Some(bk);
+    }
+    (
+        Outcome::Grasp {
+            grasp,
+            alternatives: grasps[1..].to_vec(),
+        },
+        reason,
+    )
+}
+
+/// Why each frame without an accepted window failed, in a few words each.
+fn frame_failures(s: &TargetSearch) -> String {
+    s.frames
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !s.ranked.iter().any(|r| r.0 == *i))
+        .map(|(_, f)| format!("{}: {}", f.candidate.name, frame_failure(f)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn frame_failure(f: &FrameSearch) -> String {
+    let c = &f.counts;
+    match (&f.zone, f.evaluated.len()) {
+        (None, _) => "no points".into(),
+        (Some(z), _) if z.graspable_rows() == 0 => "no row fits the gripper".into(),
+        (Some(_), 0) => "graspable run shorter than the hand".into(),
+        _ => {
+            let mut parts = Vec::new();
+            for (n, what) in [
+                (c.table, "into the table"),
+                (c.cloud, "through points"),
+                (c.xoz_failed, "XOZ failed"),
+                (c.not_parallel, "not parallel"),
+                (c.too_deep, "too deep"),
+            ] {
+                if n > 0 {
+                    parts.push(format!("{n} {what}"));
                 }
             }
+            if parts.is_empty() {
+                "no boundary points".into()
+            } else {
+                parts.join(" / ")
+            }
         }
-    };
-    if let Some(tr) = trace {
-        tr.contour = Some(contour);
-        tr.zone = Some(zone);
-        tr.evaluated = evaluated;
     }
-    result
+}
+
+fn fill_window_counts(d: &mut Diagnostics, f: &FrameSearch) {
+    d.contour_rows = f.contour.as_ref().map_or(0, |c| c.rows.len());
+    d.graspable_rows = f.zone.as_ref().map_or(0, |z| z.graspable_rows());
+    d.windows = f.evaluated.len();
+    d.windows_xoz_failed = f.counts.xoz_failed;
+    d.windows_too_deep = f.counts.too_deep;
+    d.windows_not_parallel = f.counts.not_parallel;
+    d.windows_colliding = f.counts.colliding;
+}
+
+/// No frame of any candidate object gave a grasp: a next view for the
+/// preferred object when another view can help, else no grasp.
+fn no_grasp_answer(
+    s: &TargetSearch,
+    view_pose: &Isometry3<f64>,
+    objects: usize,
+    config: &PlannerConfig,
+    d: &mut Diagnostics,
+) -> (Outcome, String) {
+    let f = &s.frames[0];
+    fill_window_counts(d, f);
+    let blocked = s.frames.iter().any(|f| {
+        f.evaluated
+            .iter()
+            .any(|e| matches!(e.verdict, Verdict::Table { .. } | Verdict::Cloud { .. }))
+    });
+    let objects_note = if objects > 1 {
+        format!(" ({objects} candidate objects tried)")
+    } else {
+        String::new()
+    };
+    if blocked && s.frames.len() > 1 {
+        // Some window had parallel sides at one depth and fingers long
+        // enough, and was blocked: the geometry was seen well enough, so
+        // another view of it cannot help.
+        let (table, cloud) = s
+            .frames
+            .iter()
+            .fold((0, 0), |(t, c), f| (t + f.counts.table, c + f.counts.cloud));
+        let reason = format!(
+            "every window whose sides would hold is blocked: {table} into the table, {cloud} through \
+             other points, over {} frames{objects_note} ({})",
+            s.frames.len(),
+            frame_failures(s)
+        );
+        return (Outcome::NoGrasp, reason);
+    }
+    let contour = f.contour.as_ref();
+    let zone = f.zone.as_ref();
+    let (Some(contour), Some(zone)) = (contour, zone) else {
+        return (Outcome::NoGrasp, "empty object".into());
+    };
+    let c = &f.counts;
+    let trigger = if zone.graspable_rows() == 0 {
+        Some(Trigger::NoGraspableRow)
+    } else if f.evaluated.is_empty() {
+        Some(Trigger::ZoneShorterThanHand)
+    } else if c.xoz_failed > 0 {
+        Some(Trigger::XozFailed)
+    } else if c.too_deep > 0 {
+        Some(Trigger::TooDeep)
+    } else if c.not_parallel > 0 {
+        Some(Trigger::XoyFailed)
+    } else {
+        None
+    };
+    let Some(trigger) = trigger else {
+        let reason = format!(
+            "all {} windows of graspable rows were rejected by the hand checks (table, cloud): {}",
+            f.evaluated.len(),
+            summarize_rejections(&f.evaluated)
+        );
+        return (Outcome::NoGrasp, reason);
+    };
+    let t = Instant::now();
+    let frame = &f.candidate.frame;
+    let plane_points: Vec<Point3<f64>> = match f.evaluated.first() {
+        Some(e) => f
+            .object
+            .iter()
+            .filter(|p| {
+                contour
+                    .row_index(p.y)
+                    .is_some_and(|n| e.window.rows.contains(&n))
+            })
+            .copied()
+            .collect(),
+        None => f.object.clone(),
+    };
+    let nv = next_view::next_view(&plane_points, frame, view_pose, config)
+        .or_else(|| next_view::next_view(&f.object, frame, view_pose, config));
+    d.next_view_ms = ms(t);
+    match nv {
+        Some(nv) => {
+            let why = trigger_reason(trigger, contour, zone, &f.evaluated, config);
+            let others = if s.frames.len() > 1 {
+                format!("; no other frame helps either ({})", frame_failures(s))
+            } else {
+                String::new()
+            };
+            let reason = format!(
+                "{why}{others}{objects_note}; {}",
+                rule_reason(&nv, config)
+            );
+            let next_view = NextView::new(&nv, trigger);
+            (Outcome::NextView { next_view }, reason)
+        }
+        None => (
+            Outcome::NoGrasp,
+            "no grasp and no main plane to choose a next view from".into(),
+        ),
+    }
 }
 
 fn fill_counts(d: &mut Diagnostics, c: &isolate::IsolateCounts) {
@@ -391,10 +700,13 @@ fn sensor_inside(points: &[Point3<f64>], sensor: &Point3<f64>) -> bool {
 
 fn object_info(
     frame: &ObjectFrame,
-    object: &[Point3<f64>],
+    world: &[Point3<f64>],
     segmentation: Segmentation,
     table: Option<&geom::Plane>,
+    rank: usize,
 ) -> ObjectInfo {
+    let object_from_world = frame.world_from_object.inverse();
+    let object: Vec<Point3<f64>> = world.iter().map(|p| object_from_world * p).collect();
     let (lo, hi) = object.iter().fold(
         (
             Vector3::repeat(f64::INFINITY),
@@ -409,6 +721,8 @@ fn object_info(
         used_second_axis: frame.used_second_axis,
         segmentation,
         table_plane: table.map(|p| [p.normal.x, p.normal.y, p.normal.z, p.offset]),
+        centroid_m: frame.world_from_object.translation.vector.into(),
+        candidate: rank,
     }
 }
 
@@ -440,6 +754,7 @@ fn to_grasp(e: &Evaluated, frame: &ObjectFrame, config: &PlannerConfig) -> Grasp
             position: [pre.x, pre.y, pre.z],
             orientation,
         },
+        approach: "view".into(),
         window_y_m: [
             e.window.y_center_m - (e.window.rows.len() - 1) as f64 * step / 2.0,
             e.window.y_center_m + (e.window.rows.len() - 1) as f64 * step / 2.0,

@@ -62,11 +62,15 @@ pub struct Grasp {
     pub delta_rad: f64,
     /// |Z1 − Z2|: depth difference of the two sides on XOZ [m].
     pub z_diff_m: f64,
-    /// Ranking score (δ plus the centre tie-break) [rad].
+    /// Ranking score across frames [rad], lower is better: δ, the centre
+    /// tie-break, and the `approach.*_weight_rad` terms.
     pub score: f64,
     /// The same orientation, `pregrasp_distance_m` back along the approach axis.
     pub pre_grasp: Pose,
-    /// The window along the object's Y axis, object frame [m].
+    /// The approach frame the window was found in (`view` is the paper's;
+    /// `top_down`, `tilted_N`, `side_±N`, each maybe `_turned`).
+    pub approach: String,
+    /// The window along Y of its approach frame [m].
     pub window_y_m: [f64; 2],
 }
 
@@ -161,6 +165,11 @@ pub struct ObjectInfo {
     pub segmentation: super::isolate::Segmentation,
     /// Table plane in the world frame as `[nx, ny, nz, d]` with n·p = d, n up.
     pub table_plane: Option<[f64; 4]>,
+    /// The object's centroid in the world frame [m].
+    pub centroid_m: [f64; 3],
+    /// Which candidate object this is, in `target.select` order (0 = the
+    /// preferred one).
+    pub candidate: usize,
 }
 
 /// Point counts and stage timings.
@@ -183,6 +192,10 @@ pub struct Diagnostics {
     /// Windows whose sides lie deeper (along the approach) than the fingers reach.
     pub windows_too_deep: usize,
     pub windows_colliding: usize,
+    /// Approach frames searched, over all candidate objects tried.
+    pub frames_searched: usize,
+    /// Candidate objects tried.
+    pub objects_tried: usize,
     pub isolate_ms: f64,
     pub to_world_ms: f64,
     pub object_frame_ms: f64,

@@ -333,6 +333,7 @@ pub fn answer_from_response(
             z_diff_m: g.z_diff_m,
             score: g.score,
             pre_grasp: pose(&g.pre_grasp)?,
+            approach: g.approach.clone(),
             window_y_m: [0.0, 0.0],
         })
     };

@@ -486,6 +486,7 @@ impl From<&PlanReply> for proto::PlanResponse {
             z_diff_m: g.z_diff_m,
             score: g.score,
             pre_grasp: Some(pose_msg(&g.pre_grasp.position, &g.pre_grasp.orientation)),
+            approach: g.approach.clone(),
         };
         let (outcome, g, alternatives, next_view) = match &r.plan.outcome {
             Outcome::Grasp {

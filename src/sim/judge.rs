@@ -206,6 +206,7 @@ mod tests {
                 position: [pre.x, pre.y, pre.z],
                 orientation: pose.orientation,
             },
+            approach: "view".into(),
             window_y_m: [0.0, 0.0],
         }
     }

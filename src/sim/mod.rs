@@ -8,6 +8,7 @@
 pub mod bench;
 mod camera;
 pub mod episode;
+pub mod families;
 pub mod judge;
 pub mod mesh;
 mod scene;
