@@ -100,6 +100,71 @@ fn with_axes(
     }
 }
 
+/// The long side of the least-area rectangle around the footprint of
+/// `points` on the plane ⟂ `up` (rotating calipers over its convex hull).
+fn footprint_rectangle_axis(points: &[Point3<f64>], up: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let e1 = any_orthogonal(up);
+    let e2 = up.cross(&e1);
+    let mut q: Vec<Vector2<f64>> = points
+        .iter()
+        .map(|p| Vector2::new(p.coords.dot(&e1), p.coords.dot(&e2)))
+        .collect();
+    q.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    q.dedup();
+    if q.len() < 3 {
+        return None;
+    }
+    // Andrew's monotone chain.
+    let cross = |o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>| {
+        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
+    };
+    let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * q.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
+            Box::new(q.iter())
+        } else {
+            Box::new(q.iter().rev())
+        };
+        for p in iter {
+            while hull.len() >= start + 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        hull.pop();
+    }
+    if hull.len() < 3 {
+        return None;
+    }
+    let mut best: Option<(f64, Vector2<f64>)> = None;
+    for i in 0..hull.len() {
+        let Some(d) = (hull[(i + 1) % hull.len()] - hull[i]).try_normalize(1e-12) else {
+            continue;
+        };
+        let n = Vector2::new(-d.y, d.x);
+        let (mut a0, mut a1, mut b0, mut b1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for p in &hull {
+            let (a, b) = (p.dot(&d), p.dot(&n));
+            a0 = a0.min(a);
+            a1 = a1.max(a);
+            b0 = b0.min(b);
+            b1 = b1.max(b);
+        }
+        let area = (a1 - a0) * (b1 - b0);
+        let long = if a1 - a0 >= b1 - b0 { d } else { n };
+        if best.is_none_or(|(ba, _)| area < ba - 1e-12) {
+            best = Some((area, long));
+        }
+    }
+    let (_, l) = best?;
+    let mut y = e1 * l.x + e2 * l.y;
+    if y.iter().copied().find(|c| c.abs() > 1e-6).unwrap_or(1.0) < 0.0 {
+        y = -y;
+    }
+    Some(y.normalize())
+}
+
 /// The frame with approach −`z` that closes level (X ⟂ up): Y is the
 /// uphill direction in the plane ⟂ `z`. Walls of things standing on a
 /// table are near vertical, so a level closing axis meets them square; a
@@ -170,27 +235,48 @@ pub fn candidates(
     } else {
         any_orthogonal(&up)
     };
+    if config.top_down {
+        // The footprint's least-area rectangle: its sides run along a box's
+        // faces even when the footprint is square and PCA is arbitrary.
+        if let Some(y) = footprint_rectangle_axis(points, &up) {
+            let frame = with_axes(&centroid, y.cross(&up), y, *up, spread);
+            push("top_down_rect".into(), frame, false, true);
+        }
+    }
     let ray = if to_sensor.norm() > 1e-9 {
         to_sensor.normalize()
     } else {
         *up
     };
     // The view ray's elevation above the table.
-    let elevation = ray.dot(&up).clamp(-1.0, 1.0).asin();
-    for k in 1..=config.tilted {
-        // From vertical (π/2) towards the view ray's elevation, evenly.
-        let t = k as f64 / (config.tilted + 1) as f64;
-        let el = std::f64::consts::FRAC_PI_2 + t * (elevation.max(0.0) - std::f64::consts::FRAC_PI_2);
-        let z = toward * el.cos() + up.as_ref() * el.sin();
-        push(
-            format!("tilted_{:.0}", el.to_degrees()),
-            level_frame(&centroid, z, &up, spread),
-            false,
-            false,
-        );
+    let elevation = ray.dot(&up).clamp(-1.0, 1.0).asin().max(0.0);
+    // Approach azimuths: the sensor's own, and the footprint rectangle's
+    // face normals that face the sensor (a face seen is a face to approach).
+    let mut azimuths: Vec<(String, Vector3<f64>)> = vec![("".into(), toward)];
+    if let Some(u) = footprint_rectangle_axis(points, &up) {
+        let v = up.cross(&u);
+        for (k, a) in [u, -u, v, -v].into_iter().enumerate() {
+            if a.dot(&toward) > 0.2 {
+                azimuths.push((format!("_face{k}"), a));
+            }
+        }
+    }
+    for (suffix, toward) in &azimuths {
+        for k in 1..=config.tilted {
+            // From vertical (π/2) towards the view ray's elevation, evenly.
+            let t = k as f64 / (config.tilted + 1) as f64;
+            let el = std::f64::consts::FRAC_PI_2 + t * (elevation - std::f64::consts::FRAC_PI_2);
+            let z = toward * el.cos() + up.as_ref() * el.sin();
+            push(
+                format!("tilted_{:.0}{suffix}", el.to_degrees()),
+                level_frame(&centroid, z, &up, spread),
+                false,
+                false,
+            );
+        }
     }
     for k in 0..config.side {
-        // 0, then ±90°·j/⌈(n−1)/2⌉ alternately.
+        // 0, then ±90°·j/⌈(n−1)/2⌉ alternately, around the sensor's azimuth.
         let half = config.side.saturating_sub(1).div_ceil(2).max(1);
         let j = k.div_ceil(2);
         let sign = if k % 2 == 1 { 1.0 } else { -1.0 };
@@ -203,6 +289,14 @@ pub fn candidates(
         push(
             format!("side_{:+.0}", az.to_degrees()),
             level_frame(&centroid, z, &up, spread),
+            false,
+            false,
+        );
+    }
+    for (suffix, toward) in azimuths.iter().skip(1) {
+        push(
+            format!("side{suffix}"),
+            level_frame(&centroid, *toward, &up, spread),
             false,
             false,
         );
@@ -239,8 +333,10 @@ mod tests {
         let up = Vector3::z();
         let view = object_frame(&pts, &sensor, &up).unwrap();
         let c = candidates(&view, &pts, &sensor, &up, &ApproachConfig::default());
-        // view and top-down with their turned twins, 2 tilted, 3 sides.
-        assert_eq!(c.len(), 9);
+        // view, top-down and its rectangle-aligned twin, each also turned;
+        // 2 tilted from the sensor's azimuth and from each face it sees; 3
+        // sides and one more per face it sees.
+        assert!(c.len() >= 11, "{}", c.len());
         assert_eq!(c[0].name, "view");
         assert!(c[0].is_view);
         for cand in &c {

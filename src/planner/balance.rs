@@ -37,6 +37,9 @@ pub struct Window {
     pub right: SideLine,
     /// δ: angle between the two fitted side lines [rad].
     pub delta_rad: f64,
+    /// The larger angle between a side line and Y [rad]: parallel sides
+    /// that both slant meet the pads at that angle.
+    pub slant_rad: f64,
     /// Ranking score: δ plus the centre tie-break [rad].
     pub score: f64,
     /// Widest row in the window [m].
@@ -80,6 +83,7 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
                 continue;
             };
             let delta_rad = (left.angle_rad() - right.angle_rad()).abs();
+            let slant_rad = left.angle_rad().abs().max(right.angle_rad().abs());
             let y_center_m = (rows[0].y + rows[k - 1].y) / 2.0;
             let width_max_m = rows.iter().map(|r| r.width()).fold(0.0, f64::max);
             let x_center_m = rows.iter().map(|r| (r.left + r.right) / 2.0).sum::<f64>() / k as f64;
@@ -89,7 +93,10 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
                 left,
                 right,
                 delta_rad,
-                score: delta_rad + config.search.center_weight_rad_per_m * y_center_m.abs(),
+                slant_rad,
+                score: delta_rad
+                    + config.search.center_weight_rad_per_m * y_center_m.abs()
+                    + config.search.slant_weight * slant_rad,
                 width_max_m,
                 x_center_m,
             });
@@ -193,6 +200,11 @@ pub enum Verdict {
     NotParallel {
         delta_rad: f64,
     },
+    /// Parallel, but both sides slant from Y by more than
+    /// `search.max_slant_rad`: the pads would meet them at a slant and slide.
+    Slanted {
+        slant_rad: f64,
+    },
     /// Stage G: |Z1 − Z2| ≥ Z_max.
     XozFailed {
         z_diff_m: f64,
@@ -252,6 +264,17 @@ pub fn evaluate(
     if window.delta_rad > config.search.max_delta_rad {
         let verdict = Verdict::NotParallel {
             delta_rad: window.delta_rad,
+        };
+        return Evaluated {
+            window,
+            xoz: None,
+            hand: None,
+            verdict,
+        };
+    }
+    if window.slant_rad > config.search.max_slant_rad {
+        let verdict = Verdict::Slanted {
+            slant_rad: window.slant_rad,
         };
         return Evaluated {
             window,

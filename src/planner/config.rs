@@ -33,6 +33,8 @@ impl PlannerConfig {
         c.isolate.min_object_height_m = 0.0;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
+        c.search.max_slant_rad = std::f64::consts::FRAC_PI_2;
+        c.search.slant_weight = 0.0;
         c.search.xoz_common_band = false;
         c.target.candidates = 1;
         c
@@ -200,6 +202,13 @@ pub struct SearchConfig {
     /// object's whole extent along Y (a 2 cm block under a 4 cm pad); the
     /// paper requires a run at least as long as the hand.
     pub short_runs: bool,
+    /// Beyond the paper: largest angle between a side line and Y [rad].
+    /// Two parallel sides that both slant (a box turned under the hand) meet
+    /// the pads at that angle, and need μ ≥ tan of it; the paper checks δ
+    /// only. π/2 turns it off.
+    pub max_slant_rad: f64,
+    /// Ranking: score per radian of that slant (0 in the paper).
+    pub slant_weight: f64,
     /// Stage G compares the two sides' boundary depths over the depth band
     /// both sides were seen in, so a side seen deeper (a box's front face
     /// from above) does not fail a grasp on parallel walls; the paper takes
@@ -217,6 +226,8 @@ impl Default for SearchConfig {
             boundary_band_m: 0.006,
             center_weight_rad_per_m: 0.1,
             max_alternatives: 5,
+            max_slant_rad: 0.3,
+            slant_weight: 1.0,
             short_runs: true,
             xoz_common_band: true,
         }
@@ -521,6 +532,12 @@ impl PlannerConfig {
             100.0,
         )?;
         count("search.max_alternatives", r.max_alternatives, 0, 1000)?;
+        positive(
+            "search.max_slant_rad",
+            r.max_slant_rad,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        non_negative("search.slant_weight", r.slant_weight, 100.0)?;
         if r.row_step_m * 2.0 > g.hand_width_m {
             return Err(ConfigError::OutOfRange {
                 key: "search.row_step_m",

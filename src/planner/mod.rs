@@ -429,7 +429,7 @@ fn search_frame(
             Verdict::Accepted => accepted += 1,
             Verdict::XozFailed { .. } => c.xoz_failed += 1,
             Verdict::FingersTooShort { .. } => c.too_deep += 1,
-            Verdict::NotParallel { .. } => c.not_parallel += 1,
+            Verdict::NotParallel { .. } | Verdict::Slanted { .. } => c.not_parallel += 1,
             Verdict::Table { .. } => {
                 c.table += 1;
                 c.colliding += 1
@@ -850,7 +850,10 @@ fn summarize_rejections(evaluated: &[Evaluated]) -> String {
             Verdict::Cloud { .. } => cloud += 1,
             Verdict::FingersTooShort { .. } => short += 1,
             Verdict::NoBoundary => none += 1,
-            Verdict::Accepted | Verdict::XozFailed { .. } | Verdict::NotParallel { .. } => {}
+            Verdict::Accepted
+            | Verdict::XozFailed { .. }
+            | Verdict::NotParallel { .. }
+            | Verdict::Slanted { .. } => {}
         }
     }
     format!("{table} into the table, {cloud} through other points, {short} with fingers too short, {none} without boundary points")
