@@ -9,8 +9,12 @@
 //!
 //! - `view`: the paper's frame (stage C);
 //! - `top_down`: Z = the table normal, Y the footprint's principal axis;
-//! - `tilted k/(n+1)`: Z turned from the vertical towards the sensor;
-//! - `side`: Z horizontal, from the sensor's azimuth and spread over ±90°;
+//! - `top_down_rect`: the same with Y along the footprint's least-area
+//!   rectangle (a box's faces, even when its footprint is square);
+//! - `tilted_N_faceK`: Z turned from the vertical by N° towards a face of
+//!   that rectangle which faces the sensor, closing level across the other
+//!   two faces;
+//! - `side_faceK`: Z horizontal, towards such a face;
 //!
 //! `view` and `top_down` also turned a quarter turn about Z (`…_turned`:
 //! closing across the other axis) when `approach.both_axes` is on. Tilted
@@ -250,56 +254,40 @@ pub fn candidates(
     };
     // The view ray's elevation above the table.
     let elevation = ray.dot(&up).clamp(-1.0, 1.0).asin().max(0.0);
-    // Approach azimuths: the sensor's own, and the footprint rectangle's
-    // face normals that face the sensor (a face seen is a face to approach).
-    let mut azimuths: Vec<(String, Vector3<f64>)> = vec![("".into(), toward)];
+    // Approach azimuths: the footprint rectangle's face normals that face
+    // the sensor (a face seen is a face to approach), closing level across
+    // the other pair of faces — square to them, as a box needs. Round
+    // things have no preferred faces, and any such pair serves.
+    let mut azimuths: Vec<(usize, Vector3<f64>)> = Vec::new();
     if let Some(u) = footprint_rectangle_axis(points, &up) {
         let v = up.cross(&u);
         for (k, a) in [u, -u, v, -v].into_iter().enumerate() {
             if a.dot(&toward) > 0.2 {
-                azimuths.push((format!("_face{k}"), a));
+                azimuths.push((k, a));
             }
         }
     }
-    for (suffix, toward) in &azimuths {
+    for (face, toward) in &azimuths {
         for k in 1..=config.tilted {
             // From vertical (π/2) towards the view ray's elevation, evenly.
             let t = k as f64 / (config.tilted + 1) as f64;
             let el = std::f64::consts::FRAC_PI_2 + t * (elevation - std::f64::consts::FRAC_PI_2);
             let z = toward * el.cos() + up.as_ref() * el.sin();
             push(
-                format!("tilted_{:.0}{suffix}", el.to_degrees()),
+                format!("tilted_{:.0}_face{face}", el.to_degrees()),
                 level_frame(&centroid, z, &up, spread),
                 false,
                 false,
             );
         }
-    }
-    for k in 0..config.side {
-        // 0, then ±90°·j/⌈(n−1)/2⌉ alternately, around the sensor's azimuth.
-        let half = config.side.saturating_sub(1).div_ceil(2).max(1);
-        let j = k.div_ceil(2);
-        let sign = if k % 2 == 1 { 1.0 } else { -1.0 };
-        let az = if k == 0 {
-            0.0
-        } else {
-            sign * std::f64::consts::FRAC_PI_2 * j as f64 / half as f64
-        };
-        let z = UnitQuaternion::from_axis_angle(&up, az) * toward;
-        push(
-            format!("side_{:+.0}", az.to_degrees()),
-            level_frame(&centroid, z, &up, spread),
-            false,
-            false,
-        );
-    }
-    for (suffix, toward) in azimuths.iter().skip(1) {
-        push(
-            format!("side{suffix}"),
-            level_frame(&centroid, *toward, &up, spread),
-            false,
-            false,
-        );
+        if config.side {
+            push(
+                format!("side_face{face}"),
+                level_frame(&centroid, *toward, &up, spread),
+                false,
+                false,
+            );
+        }
     }
     out
 }
@@ -334,9 +322,8 @@ mod tests {
         let view = object_frame(&pts, &sensor, &up).unwrap();
         let c = candidates(&view, &pts, &sensor, &up, &ApproachConfig::default());
         // view, top-down and its rectangle-aligned twin, each also turned;
-        // 2 tilted from the sensor's azimuth and from each face it sees; 3
-        // sides and one more per face it sees.
-        assert!(c.len() >= 11, "{}", c.len());
+        // per face the sensor sees (one or two), 2 tilted and a side.
+        assert!(c.len() == 9 || c.len() == 12, "{}", c.len());
         assert_eq!(c[0].name, "view");
         assert!(c[0].is_view);
         for cand in &c {

@@ -215,6 +215,11 @@ pub enum Verdict {
     FingersTooShort {
         needed_m: f64,
     },
+    /// A pad would close from where the sensor could not see: behind the
+    /// object along the view rays (`approach.occlusion_check`).
+    Occluded {
+        fraction: f64,
+    },
     /// A finger corner would go below the table.
     Table {
         below_m: f64,
@@ -243,8 +248,73 @@ pub struct Evaluated {
     pub verdict: Verdict,
 }
 
+/// The target as the sensor saw it: per direction from the sensor (bins
+/// of a tangent plane about the ray to the object), the nearest range. A
+/// point farther than that along its ray lies in the object's shadow:
+/// unseen, maybe solid.
+pub struct Shadow {
+    sensor: Point3<f64>,
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    c: Vector3<f64>,
+    bin: f64,
+    nearest: rustc_hash::FxHashMap<(i32, i32), f64>,
+}
+
+impl Shadow {
+    /// From world-frame `points` seen from `sensor`; `voxel_m` sets the bin size.
+    pub fn new(points: &[Point3<f64>], sensor: &Point3<f64>, voxel_m: f64) -> Option<Self> {
+        let n = points.len() as f64;
+        let centroid = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n.max(1.0));
+        let to = centroid - sensor;
+        let dist = to.norm();
+        if points.is_empty() || dist < 1e-6 {
+            return None;
+        }
+        let c = to / dist;
+        let helper = if c.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let a = c.cross(&helper).normalize();
+        let b = c.cross(&a);
+        let mut s = Self {
+            sensor: *sensor,
+            a,
+            b,
+            c,
+            bin: 1.5 * voxel_m / dist,
+            nearest: rustc_hash::FxHashMap::default(),
+        };
+        for p in points {
+            if let Some((key, r)) = s.key(p) {
+                let e = s.nearest.entry(key).or_insert(f64::INFINITY);
+                *e = e.min(r);
+            }
+        }
+        Some(s)
+    }
+
+    fn key(&self, p: &Point3<f64>) -> Option<((i32, i32), f64)> {
+        let d = p - self.sensor;
+        let depth = d.dot(&self.c);
+        if depth <= 1e-6 {
+            return None;
+        }
+        let (u, v) = (d.dot(&self.a) / depth, d.dot(&self.b) / depth);
+        let k = ((u / self.bin).floor() as i32, (v / self.bin).floor() as i32);
+        Some((k, d.norm()))
+    }
+
+    /// Whether world point `p` lies more than `margin` behind what was seen.
+    pub fn hides(&self, p: &Point3<f64>, margin: f64) -> bool {
+        self.key(p)
+            .and_then(|(k, r)| self.nearest.get(&k).map(|near| r > near + margin))
+            .unwrap_or(false)
+    }
+}
+
 /// What the hand may not touch.
 pub struct Obstacles<'a> {
+    /// The target's shadow, for `approach.occlusion_check`.
+    pub shadow: Option<&'a Shadow>,
     pub world_from_object: &'a Isometry3<f64>,
     /// The table in the world frame, normal up.
     pub table: Option<&'a Plane>,
@@ -340,6 +410,17 @@ pub fn evaluate(
             verdict,
         };
     }
+    if let Some(shadow) = obstacles.shadow {
+        let fraction = occluded_fraction(&hand, shadow, obstacles.world_from_object, config);
+        if fraction > 0.5 {
+            return Evaluated {
+                window,
+                xoz: Some(x),
+                hand: Some(hand),
+                verdict: Verdict::Occluded { fraction },
+            };
+        }
+    }
     let verdict = check_hand(&hand, obstacles, config);
     Evaluated {
         window,
@@ -393,6 +474,35 @@ fn swept_hand(hand: &HandInObject, config: &PlannerConfig) -> [ObjBox; 3] {
         hi: Vector3::new(cx + outer, cy + half_w, z_hi),
     };
     [finger(-1.0), finger(1.0), palm]
+}
+
+/// The larger share, over the two pads, of pad points (3 × 3 over each
+/// pad's inner face) hidden behind the object from the sensor.
+fn occluded_fraction(
+    hand: &HandInObject,
+    shadow: &Shadow,
+    world_from_object: &Isometry3<f64>,
+    config: &PlannerConfig,
+) -> f64 {
+    let g = &config.gripper;
+    let [cx, cy, cz] = hand.tcp;
+    let mut worst: f64 = 0.0;
+    for side in [-1.0, 1.0] {
+        let x = cx + side * hand.opening_m / 2.0;
+        let mut hidden = 0;
+        for i in 0..3 {
+            for j in 0..3 {
+                let y = cy + (i as f64 - 1.0) * g.hand_width_m / 2.0 * 0.8;
+                let z = cz + (j as f64 - 1.0) * g.finger_depth_m / 2.0 * 0.8;
+                let p = world_from_object * Point3::new(x, y, z);
+                if shadow.hides(&p, 0.01) {
+                    hidden += 1;
+                }
+            }
+        }
+        worst = worst.max(hidden as f64 / 9.0);
+    }
+    worst
 }
 
 /// How far to back the hand off along its approach (+Z) so that every

@@ -319,11 +319,12 @@ pub struct ApproachConfig {
     /// Approach from above, against the table normal; Y the footprint's
     /// principal axis.
     pub top_down: bool,
-    /// Frames tilted between the view ray and the vertical, evenly spaced.
+    /// Frames tilted from the vertical down to the view ray's elevation,
+    /// evenly spaced, towards each face of the footprint's least-area
+    /// rectangle that faces the sensor.
     pub tilted: u32,
-    /// Horizontal approaches around the object's vertical axis: one from
-    /// the sensor's side and, for n > 1, n − 1 more spread over ±90° of it.
-    pub side: u32,
+    /// A horizontal approach towards each such face.
+    pub side: bool,
     /// Also run each frame turned a quarter turn about its approach, closing
     /// across the other axis (a cube, a mug whose principal axis runs across
     /// the rim).
@@ -336,6 +337,11 @@ pub struct ApproachConfig {
     /// of it (it is backed off along the approach) as long as the pads
     /// still reach the sides; the paper rejects the window.
     pub stop_above_table: bool,
+    /// Reject a window when more than half of a pad's face lies in the
+    /// object's shadow (behind what the sensor saw, along its rays): there
+    /// the object may go on unseen and the pad would land on it. The paper
+    /// trusts the contour.
+    pub occlusion_check: bool,
     /// Ranking across frames: score per unit of |Z1 − Z2| / Z_max [rad].
     pub z_diff_weight_rad: f64,
     /// Ranking: score per unit of how far a contact side or the approach
@@ -357,10 +363,11 @@ impl Default for ApproachConfig {
             view: true,
             top_down: true,
             tilted: 2,
-            side: 3,
+            side: true,
             both_axes: true,
             reach_band: true,
             stop_above_table: true,
+            occlusion_check: true,
             z_diff_weight_rad: 0.05,
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
@@ -376,10 +383,11 @@ impl ApproachConfig {
             view: true,
             top_down: false,
             tilted: 0,
-            side: 0,
+            side: false,
             both_axes: false,
             reach_band: false,
             stop_above_table: false,
+            occlusion_check: false,
             ..Self::default()
         }
     }
@@ -553,7 +561,7 @@ impl PlannerConfig {
         )?;
         count("target.candidates", self.target.candidates, 1, 64)?;
         let a = &self.approach;
-        if !(a.view || a.top_down || a.tilted > 0 || a.side > 0) {
+        if !(a.view || a.top_down || a.tilted > 0 || a.side) {
             return Err(out_of_range(
                 "approach.view",
                 0.0,
@@ -561,7 +569,6 @@ impl PlannerConfig {
             ));
         }
         count("approach.tilted", a.tilted, 0, 16)?;
-        count("approach.side", a.side, 0, 16)?;
         non_negative("approach.z_diff_weight_rad", a.z_diff_weight_rad, 100.0)?;
         non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
         non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
@@ -604,7 +611,7 @@ mod tests {
     #[test]
     fn no_approach_frame_is_refused() {
         let e = PlannerConfig::from_toml(
-            "[approach]\nview = false\ntop_down = false\ntilted = 0\nside = 0\n",
+            "[approach]\nview = false\ntop_down = false\ntilted = 0\nside = false\n",
         )
         .unwrap_err();
         assert!(e.to_string().contains("approach.view"), "{e}");

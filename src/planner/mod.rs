@@ -268,6 +268,8 @@ struct WindowCounts {
     colliding: usize,
     table: usize,
     cloud: usize,
+    occluded: usize,
+    accepted: usize,
 }
 
 /// Stages C–G for one object: every frame, and the accepted windows ranked
@@ -326,11 +328,16 @@ fn search_target(
         .collect();
     d.object_frame_ms += ms(t);
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
+    let shadow = config
+        .approach
+        .occlusion_check
+        .then(|| balance::Shadow::new(target, sensor_world, config.isolate.voxel_size_m))
+        .flatten();
     let wanted = 1 + config.search.max_alternatives as usize;
     let mut frames = Vec::with_capacity(candidates.len());
     let mut ranked = Vec::new();
     for candidate in candidates {
-        let f = search_frame(candidate, target, &near, table, config, d);
+        let f = search_frame(candidate, target, &near, table, shadow.as_ref(), config, d);
         let fr = &f.candidate.frame;
         let unseen = fr.x().dot(&to_sensor).abs() + (-fr.z().dot(&to_sensor)).max(0.0);
         let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);
@@ -366,6 +373,7 @@ fn search_frame(
     target: &[Point3<f64>],
     scene_world: &[Point3<f64>],
     table: Option<&geom::Plane>,
+    shadow: Option<&balance::Shadow>,
     config: &PlannerConfig,
     d: &mut Diagnostics,
 ) -> FrameSearch {
@@ -416,6 +424,7 @@ fn search_frame(
     let t = Instant::now();
     let scene_points: Vec<Point3<f64>> = scene_world.iter().map(|p| object_from_world * p).collect();
     let obstacles = Obstacles {
+        shadow,
         world_from_object: &frame.world_from_object,
         table,
         points: &scene_points,
@@ -426,7 +435,10 @@ fn search_frame(
         let e = balance::evaluate(w, &contour, &object, &obstacles, config);
         let c = &mut out.counts;
         match e.verdict {
-            Verdict::Accepted => accepted += 1,
+            Verdict::Accepted => {
+                accepted += 1;
+                c.accepted += 1
+            }
             Verdict::XozFailed { .. } => c.xoz_failed += 1,
             Verdict::FingersTooShort { .. } => c.too_deep += 1,
             Verdict::NotParallel { .. } | Verdict::Slanted { .. } => c.not_parallel += 1,
@@ -438,6 +450,7 @@ fn search_frame(
                 c.cloud += 1;
                 c.colliding += 1
             }
+            Verdict::Occluded { .. } => c.occluded += 1,
             Verdict::NoBoundary => c.colliding += 1,
         }
         out.evaluated.push(e);
@@ -475,12 +488,7 @@ fn grasp_answer(
     let best = &s.frames[bf];
     fill_window_counts(d, best);
     let grasp = grasps[0].clone();
-    let accepted_frames = s
-        .frames
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| s.ranked.iter().any(|r| r.0 == *i))
-        .count();
+    let accepted_frames = s.frames.iter().filter(|f| f.counts.accepted > 0).count();
     let others = frame_failures(s);
     let object = if objects > 1 {
         format!(
@@ -527,9 +535,8 @@ fn grasp_answer(
 fn frame_failures(s: &TargetSearch) -> String {
     s.frames
         .iter()
-        .enumerate()
-        .filter(|(i, _)| !s.ranked.iter().any(|r| r.0 == *i))
-        .map(|(_, f)| format!("{}: {}", f.candidate.name, frame_failure(f)))
+        .filter(|f| f.counts.accepted == 0)
+        .map(|f| format!("{}: {}", f.candidate.name, frame_failure(f)))
         .collect::<Vec<_>>()
         .join(", ")
 }
@@ -548,6 +555,7 @@ fn frame_failure(f: &FrameSearch) -> String {
                 (c.xoz_failed, "XOZ failed"),
                 (c.not_parallel, "not parallel"),
                 (c.too_deep, "too deep"),
+                (c.occluded, "pad unseen"),
             ] {
                 if n > 0 {
                     parts.push(format!("{n} {what}"));
@@ -850,6 +858,7 @@ fn summarize_rejections(evaluated: &[Evaluated]) -> String {
             Verdict::Cloud { .. } => cloud += 1,
             Verdict::FingersTooShort { .. } => short += 1,
             Verdict::NoBoundary => none += 1,
+            Verdict::Occluded { .. } => none += 0,
             Verdict::Accepted
             | Verdict::XozFailed { .. }
             | Verdict::NotParallel { .. }

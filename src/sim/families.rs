@@ -381,6 +381,14 @@ pub fn run(
                             row.held_2 += 1;
                         } else {
                             let why = j.failure.map_or("needs μ > 0.5", failure_name);
+                            if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                                eprintln!(
+                                    "{family} #{k} {label}: el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why}; {}",
+                                    elevation.to_degrees(),
+                                    azimuth.to_degrees(),
+                                    plan.reason
+                                );
+                            }
                             count(&mut row.failures, format!("grasp {why} ({})", grasp.approach));
                         }
                     }
