@@ -11,6 +11,10 @@
 //! its grid μ ∈ {0.2, 0.4, …, 1.2}. Before that the hand must reach the pose:
 //! fingers and palm swept from the pre-grasp pose along the approach must not
 //! touch the table or the object, and the object must fit the gripper.
+//! Lifting adds two needs of friction: the weight (uniform density) carried
+//! by the two pads, and gravity's torque about the contact line when the
+//! grip is away from the centre of mass, carried by the pads' torsional
+//! friction; `min_mu` is the largest of the three.
 
 use nalgebra::{Point3, Vector3};
 
@@ -61,6 +65,14 @@ const GRID: usize = 9;
 
 /// How far a pad gives before it is pressed firmly [m].
 const PAD_COMPLIANCE_M: f64 = 0.002;
+
+/// Lifting: the grip force of each pad [N] (a parallel-jaw gripper at a
+/// moderate setting), the objects' density [kg/m³] (everyday things: wood,
+/// plastic, hollow containers), and the effective radius of a soft pad's
+/// torsional friction [m].
+const GRIP_FORCE_N: f64 = 40.0;
+const DENSITY_KG_M3: f64 = 500.0;
+const TORSION_RADIUS_M: f64 = 0.006;
 
 fn failed(failure: Failure) -> Judgement {
     Judgement {
@@ -163,7 +175,18 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     let line = (c2 - c1).normalize();
     let theta1 = (-n1).angle(&line);
     let theta2 = (-n2).angle(&-line);
-    let min_mu = theta1.max(theta2).tan().abs();
+    let mut min_mu = theta1.max(theta2).tan().abs();
+    // Lifting: the pads' friction carries the weight (2 μ F ≥ m g), and the
+    // pads' torsional friction carries gravity's torque about the contact
+    // line, from gripping away from the centre of mass (2 μ F r ≥ τ).
+    if let Some((volume, com)) = scene.mass_properties() {
+        let weight = DENSITY_KG_M3 * volume * 9.81;
+        let mid = c1 + (c2 - c1) / 2.0;
+        let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
+        min_mu = min_mu
+            .max(weight / (2.0 * GRIP_FORCE_N))
+            .max(torque / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M));
+    }
     let mu_grid = MU_GRID.iter().copied().find(|m| min_mu <= *m + 1e-12);
     Judgement {
         min_mu,
@@ -305,6 +328,27 @@ mod tests {
         );
         assert!(j.min_mu > 0.4, "{j:?}");
         assert!(!j.holds_at(0.4));
+    }
+
+    #[test]
+    fn gripping_far_from_the_centre_of_mass_needs_more_friction() {
+        // A 0.05 × 0.05 × 0.20 m box lying along x (0.25 kg at 500 kg/m³),
+        // closed across y at its centre and 8 cm out along its length.
+        let scene = Scene::tabletop(
+            Shape::Box {
+                x: 0.20,
+                y: 0.05,
+                z: 0.05,
+            },
+            0.0,
+        );
+        let at = |x: f64| grasp([x, 0.0, 0.035], Vector3::y(), -Vector3::z(), 0.07);
+        let centre = judge(&scene, &at(0.0), &gripper());
+        let end = judge(&scene, &at(0.08), &gripper());
+        assert_eq!(centre.failure, None, "{centre:?}");
+        assert!(centre.holds_at(0.5), "{centre:?}");
+        assert!(end.min_mu > centre.min_mu + 0.3, "{centre:?} {end:?}");
+        assert!(!end.holds_at(0.5), "{end:?}");
     }
 
     #[test]

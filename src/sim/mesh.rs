@@ -153,6 +153,23 @@ impl Mesh {
         Self::new(v, triangles)
     }
 
+    /// Volume [m³] and centroid of the solid the mesh bounds (divergence
+    /// theorem over its triangles, orientation taken from the sign); `None`
+    /// for a mesh that encloses nothing.
+    pub fn volume_centroid(&self) -> Option<(f64, Vector3<f64>)> {
+        let (mut v6, mut c) = (0.0, Vector3::zeros());
+        for t in &self.triangles {
+            let [a, b, d] = t.map(|i| self.vertices[i as usize].coords);
+            let vol = a.dot(&b.cross(&d));
+            v6 += vol;
+            c += (a + b + d) * vol;
+        }
+        if v6.abs() < 1e-15 {
+            return None;
+        }
+        Some(((v6 / 6.0).abs(), c / (4.0 * v6)))
+    }
+
     /// Both meshes in one.
     pub fn merged(&self, other: &Self) -> Self {
         let off = self.vertices.len() as u32;

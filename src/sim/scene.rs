@@ -265,6 +265,53 @@ impl Scene {
         Self { primitives }
     }
 
+    /// The objects' volume [m³] and centre of mass (uniform density), the
+    /// table left out. Overlapping parts count twice: a small error for the
+    /// shapes here.
+    pub fn mass_properties(&self) -> Option<(f64, Point3<f64>)> {
+        let (mut vol, mut moment) = (0.0, Vector3::zeros());
+        for p in &self.primitives {
+            let (v, c) = match p {
+                Primitive::Table { .. } => continue,
+                Primitive::Cuboid { world_from_box, half } => (
+                    8.0 * half.x * half.y * half.z,
+                    world_from_box.translation.vector,
+                ),
+                Primitive::Revolved { axis_xy, profile } => {
+                    // Frusta between profile points.
+                    let (mut v, mut vz) = (0.0, 0.0);
+                    for w in profile.windows(2) {
+                        let ((z0, r0), (z1, r1)) = (w[0], w[1]);
+                        let h = z1 - z0;
+                        let dv = std::f64::consts::PI * h * (r0 * r0 + r0 * r1 + r1 * r1) / 3.0;
+                        // Centroid height of a frustum above its base.
+                        let denom = r0 * r0 + r0 * r1 + r1 * r1;
+                        let zc = if denom > 0.0 {
+                            h * (r0 * r0 + 2.0 * r0 * r1 + 3.0 * r1 * r1) / (4.0 * denom)
+                        } else {
+                            h / 2.0
+                        };
+                        v += dv;
+                        vz += dv * (z0 + zc);
+                    }
+                    if v <= 0.0 {
+                        continue;
+                    }
+                    (v, Vector3::new(axis_xy[0], axis_xy[1], vz / v))
+                }
+                Primitive::Mesh(m) => {
+                    let Some(vc) = m.volume_centroid() else {
+                        continue;
+                    };
+                    vc
+                }
+            };
+            vol += v;
+            moment += c * v;
+        }
+        (vol > 0.0).then(|| (vol, Point3::from(moment / vol)))
+    }
+
     /// Height of the tallest object [m].
     pub fn objects_height(&self) -> f64 {
         self.primitives
