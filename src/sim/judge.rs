@@ -255,7 +255,9 @@ mod tests {
         let g = grasp([-0.015, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
         let j = judge(&box_scene(), &g, &gripper());
         assert_eq!(j.failure, None, "{j:?}");
-        assert!(j.min_mu < 1e-6, "{j:?}");
+        // Square contacts: only the weight (0.36 kg) needs friction.
+        let weight = 0.06 * 0.06 * 0.2 * DENSITY_KG_M3 * 9.81;
+        assert!((j.min_mu - weight / (2.0 * GRIP_FORCE_N)).abs() < 1e-9, "{j:?}");
         assert_eq!(j.mu_grid, Some(0.2));
         assert!((j.contact_width_m - 0.06).abs() < 1e-9);
         assert!(j.holds_at(0.5));
@@ -332,11 +334,11 @@ mod tests {
 
     #[test]
     fn gripping_far_from_the_centre_of_mass_needs_more_friction() {
-        // A 0.05 × 0.05 × 0.20 m box lying along x (0.25 kg at 500 kg/m³),
-        // closed across y at its centre and 8 cm out along its length.
+        // A 0.24 × 0.05 × 0.05 m box lying along x (0.3 kg at 500 kg/m³),
+        // closed across y at its centre and 10 cm out along its length.
         let scene = Scene::tabletop(
             Shape::Box {
-                x: 0.20,
+                x: 0.24,
                 y: 0.05,
                 z: 0.05,
             },
@@ -344,7 +346,7 @@ mod tests {
         );
         let at = |x: f64| grasp([x, 0.0, 0.035], Vector3::y(), -Vector3::z(), 0.07);
         let centre = judge(&scene, &at(0.0), &gripper());
-        let end = judge(&scene, &at(0.08), &gripper());
+        let end = judge(&scene, &at(0.10), &gripper());
         assert_eq!(centre.failure, None, "{centre:?}");
         assert!(centre.holds_at(0.5), "{centre:?}");
         assert!(end.min_mu > centre.min_mu + 0.3, "{centre:?} {end:?}");
