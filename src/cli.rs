@@ -317,13 +317,19 @@ fn run_families(
 ) -> Result<(), String> {
     let config = load_config(config)?;
     let families: Vec<String> = if families.iter().any(|f| f == "all") {
-        crate::sim::families::FAMILIES.iter().map(|s| s.to_string()).collect()
+        crate::sim::families::FAMILIES
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     } else {
         families
     };
     let rows = crate::sim::families::run(&families, episodes, seed, &config)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+        );
     } else {
         print!("{}", crate::sim::families::table(&rows));
         for r in &rows {

@@ -810,3 +810,51 @@ async fn health_robots_and_shutdown() {
         "listener closed after run() returned"
     );
 }
+
+/// A robot that keeps exactly `per_robot_limit` requests going is never
+/// refused: each worker frees the slot before its answer reaches the
+/// caller, so a caller's next request always finds its previous one gone.
+/// One caller more, and some requests are refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robot_at_exactly_its_limit_is_never_refused() {
+    const LIMIT: usize = 3;
+    let mut config = ServiceConfig::default();
+    config.pool.workers = 2;
+    config.pool.queue_capacity = 64;
+    config.pool.per_robot_limit = LIMIT;
+    let server = Server::start(config).await;
+    let load = |callers: usize| {
+        let spec = graspd::load::LoadSpec {
+            addr: server.addr.to_string(),
+            robots: vec!["ur5".into()],
+            encoding: Encoding::Quantized,
+            codec: Codec::Zstd,
+            http: false,
+            rate: None,
+            concurrency: callers,
+            duration: Duration::from_millis(1500),
+        };
+        tokio::task::spawn_blocking(move || graspd::load::run(&spec).unwrap())
+    };
+    let at_limit = load(LIMIT).await.unwrap();
+    assert!(at_limit.ok > 20, "{at_limit:?}");
+    assert!(
+        at_limit.errors.is_empty(),
+        "{LIMIT} callers against a limit of {LIMIT} were refused: {:?}",
+        at_limit.errors
+    );
+    let over = load(LIMIT + 1).await.unwrap();
+    assert!(over.ok > 20, "{over:?}");
+    let refused: u64 = over
+        .errors
+        .iter()
+        .filter(|(code, _)| code.to_ascii_lowercase().contains("exhausted"))
+        .map(|(_, n)| n)
+        .sum();
+    assert!(
+        refused > 0,
+        "{} callers were never refused: {over:?}",
+        LIMIT + 1
+    );
+    server.stop().await;
+}

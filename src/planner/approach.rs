@@ -131,7 +131,9 @@ fn footprint_rectangle_axis(points: &[Point3<f64>], up: &Vector3<f64>) -> Option
             Box::new(q.iter().rev())
         };
         for p in iter {
-            while hull.len() >= start + 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(*p);
@@ -147,7 +149,12 @@ fn footprint_rectangle_axis(points: &[Point3<f64>], up: &Vector3<f64>) -> Option
             continue;
         };
         let n = Vector2::new(-d.y, d.x);
-        let (mut a0, mut a1, mut b0, mut b1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut a0, mut a1, mut b0, mut b1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         for p in &hull {
             let (a, b) = (p.dot(&d), p.dot(&n));
             a0 = a0.min(a);
@@ -329,7 +336,11 @@ mod tests {
         for cand in &c {
             let f = &cand.frame;
             assert!((f.x().cross(&f.y()) - f.z()).norm() < 1e-9, "{}", cand.name);
-            assert!(f.z().dot(&up) > -1e-9, "{} approaches from below", cand.name);
+            assert!(
+                f.z().dot(&up) > -1e-9,
+                "{} approaches from below",
+                cand.name
+            );
         }
         let top = c.iter().find(|c| c.name == "top_down").unwrap();
         assert!((top.frame.z() - up).norm() < 1e-9);
@@ -338,7 +349,10 @@ mod tests {
         let turned = c.iter().find(|c| c.name == "top_down_turned").unwrap();
         assert!(turned.frame.x().x.abs() > 0.99);
         // Tilted and side frames close level.
-        for cand in c.iter().filter(|c| c.name.starts_with("tilted") || c.name.starts_with("side")) {
+        for cand in c
+            .iter()
+            .filter(|c| c.name.starts_with("tilted") || c.name.starts_with("side"))
+        {
             assert!(cand.frame.x().dot(&up).abs() < 1e-9, "{}", cand.name);
         }
     }
@@ -348,7 +362,13 @@ mod tests {
         let pts = block();
         let sensor = Point3::new(0.0, 0.3, 0.5);
         let view = object_frame(&pts, &sensor, &Vector3::z()).unwrap();
-        let c = candidates(&view, &pts, &sensor, &Vector3::z(), &ApproachConfig::paper());
+        let c = candidates(
+            &view,
+            &pts,
+            &sensor,
+            &Vector3::z(),
+            &ApproachConfig::paper(),
+        );
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].name, "view");
     }

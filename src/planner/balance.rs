@@ -265,14 +265,19 @@ impl Shadow {
     /// From world-frame `points` seen from `sensor`; `voxel_m` sets the bin size.
     pub fn new(points: &[Point3<f64>], sensor: &Point3<f64>, voxel_m: f64) -> Option<Self> {
         let n = points.len() as f64;
-        let centroid = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n.max(1.0));
+        let centroid =
+            Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n.max(1.0));
         let to = centroid - sensor;
         let dist = to.norm();
         if points.is_empty() || dist < 1e-6 {
             return None;
         }
         let c = to / dist;
-        let helper = if c.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let helper = if c.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
         let a = c.cross(&helper).normalize();
         let b = c.cross(&a);
         let mut s = Self {
@@ -509,7 +514,11 @@ fn occluded_fraction(
 /// finger corner clears the table by `collision.table_clearance_m`; `None`
 /// when it already does, or when the approach runs along the table (backing
 /// off would not raise the fingers).
-fn table_lift(hand: &HandInObject, obstacles: &Obstacles<'_>, config: &PlannerConfig) -> Option<f64> {
+fn table_lift(
+    hand: &HandInObject,
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+) -> Option<f64> {
     let table = obstacles.table?;
     let rise = table
         .normal

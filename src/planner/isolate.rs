@@ -201,7 +201,10 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                     }
                 }
                 let sigma = if n > 0 { (s2 / n as f64).sqrt() } else { 0.0 };
-                (3.0 * sigma).clamp(0.004_f64.min(cfg.ransac_threshold_m), cfg.ransac_threshold_m)
+                (3.0 * sigma).clamp(
+                    0.004_f64.min(cfg.ransac_threshold_m),
+                    cfg.ransac_threshold_m,
+                )
             });
             // No point farther than reach + extent can belong to a reachable
             // object: leave the background out of voxels and clusters.
@@ -214,9 +217,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 if d.abs() <= cfg.ransac_threshold_m {
                     inliers += 1;
                 }
-                if d > margin
-                    && d <= cfg.max_object_height_m
-                    && (p - origin).norm_squared() <= far2
+                if d > margin && d <= cfg.max_object_height_m && (p - origin).norm_squared() <= far2
                 {
                     above.push(p);
                 }
@@ -231,10 +232,12 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 .filter(|c| is_object_sized(c, &voxels, cfg))
                 .filter(|c| within_reach(c, &voxels, &origin, cfg))
                 .filter(|c| {
-                    let (lowest, highest) = c.iter().map(|&i| plane.distance(&voxels[i].0)).fold(
-                        (f64::INFINITY, f64::NEG_INFINITY),
-                        |(lo, hi), d| (lo.min(d), hi.max(d)),
-                    );
+                    let (lowest, highest) = c
+                        .iter()
+                        .map(|&i| plane.distance(&voxels[i].0))
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
+                            (lo.min(d), hi.max(d))
+                        });
                     lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
                         && highest >= cfg.min_object_height_m
                 })

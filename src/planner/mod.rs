@@ -320,7 +320,8 @@ fn search_target(
         .map(|p| (p - centroid).norm())
         .fold(0.0, f64::max);
     let g = &config.gripper;
-    let reach = radius + g.max_opening_m + g.finger_thickness_m + g.finger_depth_m + g.pregrasp_distance_m;
+    let reach =
+        radius + g.max_opening_m + g.finger_thickness_m + g.finger_depth_m + g.pregrasp_distance_m;
     let near: Vec<Point3<f64>> = scene_world
         .iter()
         .filter(|p| (*p - centroid).norm_squared() <= reach * reach)
@@ -422,7 +423,8 @@ fn search_frame(
     d.zone_ms += ms(t);
     // F + G. Force balance on XOY, then XOZ and the hand checks.
     let t = Instant::now();
-    let scene_points: Vec<Point3<f64>> = scene_world.iter().map(|p| object_from_world * p).collect();
+    let scene_points: Vec<Point3<f64>> =
+        scene_world.iter().map(|p| object_from_world * p).collect();
     let obstacles = Obstacles {
         shadow,
         world_from_object: &frame.world_from_object,
@@ -670,10 +672,7 @@ fn no_grasp_answer(
             } else {
                 String::new()
             };
-            let reason = format!(
-                "{why}{others}{objects_note}; {}",
-                rule_reason(&nv, config)
-            );
+            let reason = format!("{why}{others}{objects_note}; {}", rule_reason(&nv, config));
             let next_view = NextView::new(&nv, trigger);
             (Outcome::NextView { next_view }, reason)
         }

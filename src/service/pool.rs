@@ -242,8 +242,14 @@ fn worker<T>(shared: &Shared<T>) {
                 s = shared.wake.wait(s).unwrap_or_else(|e| e.into_inner());
             }
         };
-        let queue_wait = job.admitted.elapsed();
-        let robot = job.robot.clone();
+        let Job {
+            robot,
+            deadline,
+            admitted,
+            work,
+            reply,
+        } = job;
+        let queue_wait = admitted.elapsed();
         #[derive(PartialEq)]
         enum End {
             Completed,
@@ -251,16 +257,19 @@ fn worker<T>(shared: &Shared<T>) {
             Abandoned,
             Panicked,
         }
-        let end = if job.deadline.is_some_and(|d| Instant::now() >= d) {
-            let _ = job.reply.send(Err(ServiceError::DeadlineExceeded {
+        let (answer, end) = if deadline.is_some_and(|d| Instant::now() >= d) {
+            let expired = Err(ServiceError::DeadlineExceeded {
                 stage: "waiting for a worker",
-            }));
-            End::Expired
-        } else if job.reply.is_closed() {
-            End::Abandoned
+            });
+            (Some(expired), End::Expired)
+        } else if reply.is_closed() {
+            (None, End::Abandoned)
         } else {
-            let (result, end) = match std::panic::catch_unwind(AssertUnwindSafe(job.work)) {
-                Ok(r) => (r, End::Completed),
+            match std::panic::catch_unwind(AssertUnwindSafe(work)) {
+                Ok(r) => (
+                    Some(r.map(|value| Done { value, queue_wait })),
+                    End::Completed,
+                ),
                 Err(payload) => {
                     let what = payload
                         .downcast_ref::<&str>()
@@ -268,32 +277,34 @@ fn worker<T>(shared: &Shared<T>) {
                         .or_else(|| payload.downcast_ref::<String>().cloned())
                         .unwrap_or_else(|| "panic".into());
                     tracing::error!(robot = %robot, "planner panicked: {what}");
-                    (
-                        Err(ServiceError::Internal(format!(
-                            "the planner failed on this request ({what})"
-                        ))),
-                        End::Panicked,
-                    )
+                    let failed = Err(ServiceError::Internal(format!(
+                        "the planner failed on this request ({what})"
+                    )));
+                    (Some(failed), End::Panicked)
                 }
-            };
-            let _ = job
-                .reply
-                .send(result.map(|value| Done { value, queue_wait }));
-            end
-        };
-        let mut s = shared.lock();
-        match end {
-            End::Completed => s.completed += 1,
-            End::Expired => s.expired += 1,
-            End::Abandoned => s.abandoned += 1,
-            End::Panicked => s.panicked += 1,
-        }
-        s.running -= 1;
-        if let Some(n) = s.per_robot.get_mut(&robot) {
-            *n -= 1;
-            if *n == 0 {
-                s.per_robot.remove(&robot);
             }
+        };
+        // The slot is released and the job counted before the answer can
+        // reach its caller: a caller's next request must find this one gone,
+        // or a robot using exactly its limit races its own previous request.
+        {
+            let mut s = shared.lock();
+            match end {
+                End::Completed => s.completed += 1,
+                End::Expired => s.expired += 1,
+                End::Abandoned => s.abandoned += 1,
+                End::Panicked => s.panicked += 1,
+            }
+            s.running -= 1;
+            if let Some(n) = s.per_robot.get_mut(&robot) {
+                *n -= 1;
+                if *n == 0 {
+                    s.per_robot.remove(&robot);
+                }
+            }
+        }
+        if let Some(answer) = answer {
+            let _ = reply.send(answer);
         }
     }
 }

@@ -24,7 +24,14 @@ use crate::planner::{self, isolate, Grasp, Outcome, Pose};
 
 /// The families, in the order the table prints them.
 pub const FAMILIES: [&str; 8] = [
-    "blocks", "balls", "flat", "pebbles", "lobed", "builtins", "ycb", "ycb_lying",
+    "blocks",
+    "balls",
+    "flat",
+    "pebbles",
+    "lobed",
+    "builtins",
+    "ycb",
+    "ycb_lying",
 ];
 
 /// One family's figures.
@@ -94,7 +101,10 @@ fn pebble(rng: &mut SplitMix64, a: Vector3<f64>, bump: f64) -> Mesh {
         .collect();
     star_mesh(12, 20, |d| {
         let e = 1.0 / ((d.x / a.x).powi(2) + (d.y / a.y).powi(2) + (d.z / a.z).powi(2)).sqrt();
-        let f: f64 = lobes.iter().map(|(l, s)| s * d.dot(l).max(0.0).powi(3)).sum();
+        let f: f64 = lobes
+            .iter()
+            .map(|(l, s)| s * d.dot(l).max(0.0).powi(3))
+            .sum();
         e * (1.0 + f)
     })
 }
@@ -108,11 +118,13 @@ fn maybe_lying(rng: &mut SplitMix64, m: Mesh) -> Mesh {
     match rng.below(3) {
         0 => m,
         1 => {
-            let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+            let r =
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
             m.mapped(|p| Point3::from(r * p.coords))
         }
         _ => {
-            let r = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+            let r =
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
             m.mapped(|p| Point3::from(r * p.coords))
         }
     }
@@ -150,7 +162,12 @@ fn object(
                     y: d[1],
                     z: d[2],
                 },
-                format!("block {:.0}×{:.0}×{:.0} mm", d[0] * 1e3, d[1] * 1e3, d[2] * 1e3),
+                format!(
+                    "block {:.0}×{:.0}×{:.0} mm",
+                    d[0] * 1e3,
+                    d[1] * 1e3,
+                    d[2] * 1e3
+                ),
             )
         }
         "balls" => {
@@ -174,7 +191,10 @@ fn object(
             } else {
                 let r = uniform(rng, 0.015, 0.045);
                 (
-                    Shape::Cylinder { radius: r, height: h },
+                    Shape::Cylinder {
+                        radius: r,
+                        height: h,
+                    },
                     format!("disc ⌀{:.0}×{:.0} mm", 2e3 * r, h * 1e3),
                 )
             }
@@ -189,7 +209,12 @@ fn object(
             let m = maybe_lying(rng, m);
             (
                 Shape::Mesh(Arc::new(m)),
-                format!("pebble {:.0}×{:.0}×{:.0} mm", 2e3 * a.x, 2e3 * a.y, 2e3 * a.z),
+                format!(
+                    "pebble {:.0}×{:.0}×{:.0} mm",
+                    2e3 * a.x,
+                    2e3 * a.y,
+                    2e3 * a.z
+                ),
             )
         }
         "lobed" => {
@@ -209,7 +234,10 @@ fn object(
             let b = pebble(rng, body, 0.15);
             let h = pebble(rng, head, 0.15).mapped(|p| p + off);
             let m = maybe_lying(rng, b.merged(&h));
-            (Shape::Mesh(Arc::new(m)), format!("lobed {:.0} mm", 2e3 * body.x))
+            (
+                Shape::Mesh(Arc::new(m)),
+                format!("lobed {:.0} mm", 2e3 * body.x),
+            )
         }
         "builtins" => {
             let name = Shape::BUILTIN[k % Shape::BUILTIN.len()];
@@ -233,7 +261,12 @@ fn object(
 }
 
 /// A camera `distance` from `target` at `elevation` above the table, from `azimuth`.
-pub fn camera_pose(target: &Point3<f64>, distance: f64, elevation: f64, azimuth: f64) -> Isometry3<f64> {
+pub fn camera_pose(
+    target: &Point3<f64>,
+    distance: f64,
+    elevation: f64,
+    azimuth: f64,
+) -> Isometry3<f64> {
     let dir = Vector3::new(
         azimuth.cos() * elevation.cos(),
         azimuth.sin() * elevation.cos(),
@@ -245,41 +278,58 @@ pub fn camera_pose(target: &Point3<f64>, distance: f64, elevation: f64, azimuth:
 /// The naive baseline: top-down at the centre of the isolated object's
 /// footprint, closing across its narrow axis, the fingertips a finger depth
 /// below the top or just above the table, whichever is higher.
-pub fn naive_grasp(cloud: &PointCloud, world_from_sensor: &Isometry3<f64>, config: &PlannerConfig) -> Option<Grasp> {
+pub fn naive_grasp(
+    cloud: &PointCloud,
+    world_from_sensor: &Isometry3<f64>,
+    config: &PlannerConfig,
+) -> Option<Grasp> {
     let iso = isolate::isolate(cloud, config).ok()?;
     let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
     let pts: Vec<Point3<f64>> = iso.object.iter().map(|p| world_from_cloud * p).collect();
     let table = iso.table.map(|t| t.plane.transformed(&world_from_cloud))?;
     let n = pts.len() as f64;
-    let mean = pts.iter().fold(Vector2::zeros(), |s, p| s + Vector2::new(p.x, p.y)) / n;
+    let mean = pts
+        .iter()
+        .fold(Vector2::zeros(), |s, p| s + Vector2::new(p.x, p.y))
+        / n;
     let mut c = Matrix2::zeros();
     for p in &pts {
         let d = Vector2::new(p.x, p.y) - mean;
         c += d * d.transpose();
     }
     let e = SymmetricEigen::new(c);
-    let minor = if e.eigenvalues[0] < e.eigenvalues[1] { 0 } else { 1 };
+    let minor = if e.eigenvalues[0] < e.eigenvalues[1] {
+        0
+    } else {
+        1
+    };
     let narrow = Vector2::new(e.eigenvectors[(0, minor)], e.eigenvectors[(1, minor)]);
     let long = Vector2::new(-narrow.y, narrow.x);
     let span = |a: &Vector2<f64>| {
-        pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            let t = a.dot(&Vector2::new(p.x, p.y));
-            (lo.min(t), hi.max(t))
-        })
+        pts.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                let t = a.dot(&Vector2::new(p.x, p.y));
+                (lo.min(t), hi.max(t))
+            })
     };
     let ((n0, n1), (l0, l1)) = (span(&narrow), span(&long));
     let centre = narrow * (n0 + n1) / 2.0 + long * (l0 + l1) / 2.0;
     let g = &config.gripper;
     let top = pts.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
     // Table height under the centre (n·p = offset).
-    let tz = (table.offset - table.normal.x * centre.x - table.normal.y * centre.y) / table.normal.z;
+    let tz =
+        (table.offset - table.normal.x * centre.x - table.normal.y * centre.y) / table.normal.z;
     let tip = (top + g.clearance_m - g.finger_depth_m).max(tz + config.collision.table_clearance_m);
     let tcp = Point3::new(centre.x, centre.y, tip + g.finger_depth_m / 2.0);
     let x = Vector3::new(narrow.x, narrow.y, 0.0);
     let z = -Vector3::z();
     let y = z.cross(&x);
-    let rot = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
-    let pose = Isometry3::from_parts(tcp.coords.into(), UnitQuaternion::from_rotation_matrix(&rot));
+    let rot =
+        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+    let pose = Isometry3::from_parts(
+        tcp.coords.into(),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    );
     let p = Pose::from(&pose);
     let pre = tcp - z * g.pregrasp_distance_m;
     Some(Grasp {
@@ -389,7 +439,10 @@ pub fn run(
                                     plan.reason
                                 );
                             }
-                            count(&mut row.failures, format!("grasp {why} ({})", grasp.approach));
+                            count(
+                                &mut row.failures,
+                                format!("grasp {why} ({})", grasp.approach),
+                            );
                         }
                     }
                     Outcome::NextView { next_view } if view < 2 => {

@@ -257,7 +257,10 @@ mod tests {
         assert_eq!(j.failure, None, "{j:?}");
         // Square contacts: only the weight (0.36 kg) needs friction.
         let weight = 0.06 * 0.06 * 0.2 * DENSITY_KG_M3 * 9.81;
-        assert!((j.min_mu - weight / (2.0 * GRIP_FORCE_N)).abs() < 1e-9, "{j:?}");
+        assert!(
+            (j.min_mu - weight / (2.0 * GRIP_FORCE_N)).abs() < 1e-9,
+            "{j:?}"
+        );
         assert_eq!(j.mu_grid, Some(0.2));
         assert!((j.contact_width_m - 0.06).abs() < 1e-9);
         assert!(j.holds_at(0.5));

@@ -273,7 +273,10 @@ impl Scene {
         for p in &self.primitives {
             let (v, c) = match p {
                 Primitive::Table { .. } => continue,
-                Primitive::Cuboid { world_from_box, half } => (
+                Primitive::Cuboid {
+                    world_from_box,
+                    half,
+                } => (
                     8.0 * half.x * half.y * half.z,
                     world_from_box.translation.vector,
                 ),
