@@ -1,5 +1,7 @@
 //! The planner on synthetic scenes whose answer is known by construction:
-//! objects on a table, ray-cast by a Kinect-class camera.
+//! objects on a table, ray-cast by a Kinect-class camera. The paper's own
+//! behaviour is checked with `PlannerConfig::paper()`; the approach search
+//! and the other extensions with the defaults.
 
 use graspd::planner::next_view::{Rule, Trigger};
 use graspd::planner::{plan, Grasp, NextView, Outcome, Plan, PlannerConfig, Pose};
@@ -17,8 +19,9 @@ fn view(shape: Shape, yaw_deg: f64, elevation_deg: f64) -> View {
     )
 }
 
+/// The paper's planner (one frame: approach from the sensor's side).
 fn plan_view(v: &View) -> Plan {
-    plan(&v.cloud, &v.world_from_sensor, &PlannerConfig::default())
+    plan(&v.cloud, &v.world_from_sensor, &PlannerConfig::paper())
 }
 
 fn expect_grasp(p: &Plan) -> (&Grasp, &[Grasp]) {
@@ -231,7 +234,7 @@ fn follow_pose(v: &View, first: &Plan, next: &Pose, distance_m: f64) -> Plan {
         "looks at the centre"
     );
     let cloud = Camera::kinect().render(&v.scene, &pose);
-    plan(&cloud, &pose, &PlannerConfig::default())
+    plan(&cloud, &pose, &PlannerConfig::paper())
 }
 
 #[test]

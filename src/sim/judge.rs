@@ -179,9 +179,9 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     // Lifting: the pads' friction carries the weight (2 μ F ≥ m g), and the
     // pads' torsional friction carries gravity's torque about the contact
     // line, from gripping away from the centre of mass (2 μ F r ≥ τ).
-    if let Some((volume, com)) = scene.mass_properties() {
+    let mid = c1 + (c2 - c1) / 2.0;
+    if let Some((volume, com)) = scene.mass_properties_at(&mid, 0.01) {
         let weight = DENSITY_KG_M3 * volume * 9.81;
-        let mid = c1 + (c2 - c1) / 2.0;
         let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
         min_mu = min_mu
             .max(weight / (2.0 * GRIP_FORCE_N))

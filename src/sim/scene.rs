@@ -269,8 +269,28 @@ impl Scene {
     /// table left out. Overlapping parts count twice: a small error for the
     /// shapes here.
     pub fn mass_properties(&self) -> Option<(f64, Point3<f64>)> {
+        self.mass_properties_where(|_| true)
+    }
+
+    /// [`Scene::mass_properties`] of the object at `point`: the primitives
+    /// whose bounding boxes, grown by `margin`, contain it.
+    pub fn mass_properties_at(
+        &self,
+        point: &Point3<f64>,
+        margin: f64,
+    ) -> Option<(f64, Point3<f64>)> {
+        self.mass_properties_where(|p| {
+            let (lo, hi) = p.bounds();
+            (0..3).all(|k| point[k] >= lo[k] - margin && point[k] <= hi[k] + margin)
+        })
+    }
+
+    fn mass_properties_where(
+        &self,
+        keep: impl Fn(&Primitive) -> bool,
+    ) -> Option<(f64, Point3<f64>)> {
         let (mut vol, mut moment) = (0.0, Vector3::zeros());
-        for p in &self.primitives {
+        for p in self.primitives.iter().filter(|p| keep(p)) {
             let (v, c) = match p {
                 Primitive::Table { .. } => continue,
                 Primitive::Cuboid {
@@ -380,6 +400,42 @@ const EPS: f64 = 1e-9;
 
 impl Primitive {
     /// Outward unit normal at a surface point `p` (world frame).
+    /// Axis-aligned bounds in the world frame.
+    fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
+        match self {
+            Self::Table {
+                center,
+                half_x,
+                half_y,
+            } => (
+                center - Vector3::new(*half_x, *half_y, 0.0),
+                center + Vector3::new(*half_x, *half_y, 0.0),
+            ),
+            Self::Cuboid {
+                world_from_box,
+                half,
+            } => {
+                let r = world_from_box.rotation.to_rotation_matrix();
+                let e = r.matrix().abs() * half;
+                let c = Point3::from(world_from_box.translation.vector);
+                (c - e, c + e)
+            }
+            Self::Revolved { axis_xy, profile } => {
+                let r = profile.iter().map(|q| q.1).fold(0.0, f64::max);
+                let (z0, z1) = profile
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
+                        (a.min(q.0), b.max(q.0))
+                    });
+                (
+                    Point3::new(axis_xy[0] - r, axis_xy[1] - r, z0),
+                    Point3::new(axis_xy[0] + r, axis_xy[1] + r, z1),
+                )
+            }
+            Self::Mesh(m) => m.bounds(),
+        }
+    }
+
     fn normal_at(&self, p: &Point3<f64>) -> Vector3<f64> {
         match self {
             Self::Table { .. } | Self::Mesh(_) => Vector3::z(),

@@ -1,0 +1,148 @@
+//! The approach search and the other extensions beyond the paper, on
+//! rendered scenes: small objects seen from above the table, and a graspable
+//! object beside one too wide for the gripper. Each case also runs the
+//! paper's configuration, to show what the extension changes.
+
+use graspd::planner::{plan, Outcome, PlannerConfig, Pose};
+use graspd::sim::judge::judge;
+use graspd::sim::{look_at, Camera, Noise, Scene, Shape};
+use nalgebra::{Point3, Vector3};
+
+fn camera() -> Camera {
+    Camera {
+        noise: Some(Noise {
+            min_range_m: 0.4,
+            ..Noise::kinect(5)
+        }),
+        ..Camera::xtion()
+    }
+}
+
+/// A camera `distance` from `target`, `elevation` above the table, from −x.
+fn seen_from(target: Point3<f64>, distance: f64, elevation_deg: f64) -> nalgebra::Isometry3<f64> {
+    let e = elevation_deg.to_radians();
+    let eye = target + Vector3::new(-e.cos(), 0.0, e.sin()) * distance;
+    look_at(&eye, &target, &Vector3::z())
+}
+
+#[test]
+fn a_two_centimetre_block_seen_from_45_degrees_is_grasped_from_above() {
+    for yaw in [0.0f64, 30.0, 60.0] {
+        let scene = Scene::tabletop_at(
+            &Shape::Box {
+                x: 0.02,
+                y: 0.03,
+                z: 0.02,
+            },
+            [0.4, 0.0],
+            yaw.to_radians(),
+        );
+        let pose = seen_from(Point3::new(0.4, 0.0, 0.01), 0.6, 45.0);
+        let cloud = camera().render(&scene, &pose);
+        let paper = plan(&cloud, &pose, &PlannerConfig::paper());
+        assert!(
+            !matches!(paper.outcome, Outcome::Grasp { .. }),
+            "the paper's single frame was expected to fail here: {}",
+            paper.reason
+        );
+        let config = PlannerConfig::default();
+        let p = plan(&cloud, &pose, &config);
+        let Outcome::Grasp { grasp, .. } = &p.outcome else {
+            panic!("yaw {yaw}: {} ({})", p.outcome.name(), p.reason);
+        };
+        let approach = Pose {
+            position: grasp.position,
+            orientation: grasp.orientation,
+        }
+        .to_isometry()
+            * Vector3::z();
+        assert!(
+            approach.z < -0.7,
+            "yaw {yaw}: approach {approach} ({})",
+            grasp.approach
+        );
+        let j = judge(&scene, grasp, &config.gripper);
+        assert!(j.holds_at(0.5), "yaw {yaw}: {j:?} ({})", p.reason);
+    }
+}
+
+#[test]
+fn a_graspable_can_beside_a_box_too_wide_is_grasped() {
+    // The wide box stands on the optical axis; the can 12 cm beside it.
+    let mut scene = Scene::tabletop_at(
+        &Shape::Box {
+            x: 0.14,
+            y: 0.14,
+            z: 0.12,
+        },
+        [0.45, 0.0],
+        0.0,
+    );
+    let can = Scene::tabletop_at(
+        &Shape::Cylinder {
+            radius: 0.03,
+            height: 0.11,
+        },
+        [0.45, 0.17],
+        0.0,
+    );
+    scene.primitives.extend(can.primitives.into_iter().skip(1));
+    let pose = seen_from(Point3::new(0.45, 0.03, 0.06), 0.7, 40.0);
+    let cloud = camera().render(&scene, &pose);
+    let paper = plan(&cloud, &pose, &PlannerConfig::paper());
+    assert!(
+        !matches!(paper.outcome, Outcome::Grasp { .. }),
+        "the paper only tries the box: {}",
+        paper.reason
+    );
+    let config = PlannerConfig::default();
+    let p = plan(&cloud, &pose, &config);
+    let Outcome::Grasp { grasp, .. } = &p.outcome else {
+        panic!("{} ({})", p.outcome.name(), p.reason);
+    };
+    assert!(
+        (grasp.position[1] - 0.17).abs() < 0.04 && (grasp.position[0] - 0.45).abs() < 0.04,
+        "the grasp is on the can: {:?} ({})",
+        grasp.position,
+        p.reason
+    );
+    let object = p.object.as_ref().unwrap();
+    assert_eq!(object.candidate, 1, "{}", p.reason);
+    assert!(p.reason.contains("object 2 of"), "{}", p.reason);
+    let j = judge(&scene, grasp, &config.gripper);
+    assert!(j.holds_at(0.5), "{j:?}: {}", p.reason);
+}
+
+#[test]
+fn one_candidate_only_is_the_paper_target_choice() {
+    let mut config = PlannerConfig::default();
+    config.target.candidates = 1;
+    let mut scene = Scene::tabletop_at(
+        &Shape::Box {
+            x: 0.14,
+            y: 0.14,
+            z: 0.12,
+        },
+        [0.45, 0.0],
+        0.0,
+    );
+    let can = Scene::tabletop_at(
+        &Shape::Cylinder {
+            radius: 0.03,
+            height: 0.11,
+        },
+        [0.45, 0.17],
+        0.0,
+    );
+    scene.primitives.extend(can.primitives.into_iter().skip(1));
+    let pose = seen_from(Point3::new(0.45, 0.03, 0.06), 0.7, 40.0);
+    let cloud = camera().render(&scene, &pose);
+    let p = plan(&cloud, &pose, &config);
+    if let Outcome::Grasp { grasp, .. } = &p.outcome {
+        assert!(
+            grasp.position[1] < 0.1,
+            "only the box may be tried: {}",
+            p.reason
+        );
+    }
+}
