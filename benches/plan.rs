@@ -91,6 +91,15 @@ fn plan_total(bencher: Bencher, name: &str) {
     bencher.bench(|| planner::plan(black_box(&cloud), &pose, &config));
 }
 
+/// The whole plan with the paper's single frame, beside `plan_total`
+/// (the default: the approach search over every frame).
+#[divan::bench(args = INPUTS)]
+fn plan_total_paper(bencher: Bencher, name: &str) {
+    let (cloud, pose) = input(name);
+    let config = PlannerConfig::paper();
+    bencher.bench(|| planner::plan(black_box(&cloud), &pose, &config));
+}
+
 #[divan::bench(args = INPUTS)]
 fn a_isolate(bencher: Bencher, name: &str) {
     let (cloud, _) = input(name);
@@ -207,6 +216,7 @@ fn g_xoz(bencher: Bencher, name: &str) {
                     &s.contour,
                     black_box(&s.object),
                     config.search.boundary_band_m,
+                    config.search.xoz_common_band,
                 )
             })
             .count()

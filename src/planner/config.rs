@@ -25,8 +25,10 @@ impl PlannerConfig {
     /// fingers that must reach their full depth. `examples/paper.toml` is the
     /// same as a file.
     pub fn paper() -> Self {
-        let mut c = Self::default();
-        c.approach = ApproachConfig::paper();
+        let mut c = Self {
+            approach: ApproachConfig::paper(),
+            ..Self::default()
+        };
         c.isolate.table_margin_m = Some(c.isolate.ransac_threshold_m);
         c.isolate.min_cluster_points = 80;
         c.isolate.min_object_extent_m = 0.02;

@@ -857,8 +857,8 @@ fn summarize_rejections(evaluated: &[Evaluated]) -> String {
             Verdict::Cloud { .. } => cloud += 1,
             Verdict::FingersTooShort { .. } => short += 1,
             Verdict::NoBoundary => none += 1,
-            Verdict::Occluded { .. } => none += 0,
-            Verdict::Accepted
+            Verdict::Occluded { .. }
+            | Verdict::Accepted
             | Verdict::XozFailed { .. }
             | Verdict::NotParallel { .. }
             | Verdict::Slanted { .. } => {}
