@@ -158,9 +158,19 @@ fn rtde_refusals_are_named() {
 fn session_with(
     world: &SimWorld,
     arm: &mut Arm,
+    tweak: impl FnMut(&mut PlanResponse),
+) -> Result<client::Session, String> {
+    session_on(ServiceConfig::default(), world, arm, tweak)
+}
+
+/// [`session_with`] through a graspd with `config`.
+fn session_on(
+    config: ServiceConfig,
+    world: &SimWorld,
+    arm: &mut Arm,
     mut tweak: impl FnMut(&mut PlanResponse),
 ) -> Result<client::Session, String> {
-    let mut graspd = Graspd::in_process(ServiceConfig::default()).unwrap();
+    let mut graspd = Graspd::in_process(config).unwrap();
     let mut capture = |_: &mut Log| world.capture();
     let mut call = |req| {
         let mut resp = graspd.plan(req)?;
@@ -261,7 +271,24 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
     };
     let robot = graspd::robot::RobotProfile::builtin_ur5();
     let world = SimWorld::new("box", &shape, [0.5, 0.05], 25f64.to_radians(), robot).unwrap();
-    let session = run_sim(&world);
+    // The paper's planner: the approach search would grasp it from the top
+    // in the first view.
+    let paper = ServiceConfig {
+        robots: vec![graspd::service::config::RobotConfig {
+            id: "ur5".into(),
+            urdf: Some("builtin:ur5".into()),
+            base_link: "base".into(),
+            flange_link: "tool0".into(),
+            flange_from_sensor: Some(graspd::service::config::PoseConfig {
+                position: [0.0, 0.0, 0.1],
+                orientation: [0.0, 0.0, 0.0, 1.0],
+            }),
+            camera_link: None,
+            planner: graspd::planner::PlannerConfig::paper(),
+        }],
+        ..ServiceConfig::default()
+    };
+    let session = session_on(paper, &world, &mut world.arm().unwrap(), |_| {}).unwrap();
     assert_eq!(session.views.len(), 2, "{:#?}", session.log);
     let state = world.controller.state();
     assert!(
@@ -418,7 +445,8 @@ fn a_grasp_that_cannot_clear_the_table_is_not_sent() {
     let session = session_with(&world, &mut world.arm().unwrap(), |resp| {
         assert_eq!(resp.table_plane.len(), 4, "the server reports the table");
         assert!((resp.table_plane[2] - 1.0).abs() < 1e-3 && resp.table_plane[3].abs() < 0.005);
-        resp.table_plane[3] = 0.12; // 12 cm up: through the bottle's middle
+        // 30 cm up: above the 24 cm bottle, so every grasp of it lies below.
+        resp.table_plane[3] = 0.30;
     })
     .unwrap();
     let why = session.stop.unwrap();
