@@ -320,6 +320,9 @@ impl Shadow {
 pub struct Obstacles<'a> {
     /// The target's shadow, for `approach.occlusion_check`.
     pub shadow: Option<&'a Shadow>,
+    /// |X · s|: how far the closing axis runs along the direction to the
+    /// sensor (0 = square to the view, 1 = along it).
+    pub closing_along_view: f64,
     pub world_from_object: &'a Isometry3<f64>,
     /// The table in the world frame, normal up.
     pub table: Option<&'a Plane>,
@@ -383,7 +386,11 @@ pub fn evaluate(
             verdict,
         };
     }
-    let opening_m = (window.width_max_m + 2.0 * g.clearance_m).min(g.max_opening_m);
+    // Seen at a slant, a round side's true extreme lies beyond the seen one
+    // on the side away from the sensor: open wider by the width times the
+    // closing axis's share along the view, as far as the gripper opens.
+    let unseen = obstacles.closing_along_view * config.approach.unseen_opening;
+    let opening_m = (window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m).min(g.max_opening_m);
     let silhouette = (x.z1_m + x.z2_m) / 2.0;
     let palm = x.z_front_m + g.clearance_m;
     let mut tcp_z = palm - g.finger_depth_m / 2.0;

@@ -344,6 +344,11 @@ pub struct ApproachConfig {
     /// the object may go on unseen and the pad would land on it. The paper
     /// trusts the contour.
     pub occlusion_check: bool,
+    /// Open wider when the closing axis runs along the view: by this times
+    /// |X · s| times the seen width (s towards the sensor). A round object
+    /// seen at a slant reaches farther on its hidden side than the contour
+    /// shows (by r (1 − cos φ) at angle φ). 0 in the paper.
+    pub unseen_opening: f64,
     /// Ranking across frames: score per unit of |Z1 − Z2| / Z_max [rad].
     pub z_diff_weight_rad: f64,
     /// Ranking: score per unit of how far a contact side or the approach
@@ -370,6 +375,7 @@ impl Default for ApproachConfig {
             reach_band: true,
             stop_above_table: true,
             occlusion_check: true,
+            unseen_opening: 0.5,
             z_diff_weight_rad: 0.05,
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
@@ -390,6 +396,7 @@ impl ApproachConfig {
             reach_band: false,
             stop_above_table: false,
             occlusion_check: false,
+            unseen_opening: 0.0,
             ..Self::default()
         }
     }
@@ -574,6 +581,7 @@ impl PlannerConfig {
         non_negative("approach.z_diff_weight_rad", a.z_diff_weight_rad, 100.0)?;
         non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
         non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
+        non_negative("approach.unseen_opening", a.unseen_opening, 10.0)?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;

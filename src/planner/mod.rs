@@ -338,7 +338,8 @@ fn search_target(
     let mut frames = Vec::with_capacity(candidates.len());
     let mut ranked = Vec::new();
     for candidate in candidates {
-        let f = search_frame(candidate, target, &near, table, shadow.as_ref(), config, d);
+        let along = candidate.frame.x().dot(&to_sensor).abs();
+        let f = search_frame(candidate, target, &near, table, shadow.as_ref(), along, config, d);
         let fr = &f.candidate.frame;
         let unseen = fr.x().dot(&to_sensor).abs() + (-fr.z().dot(&to_sensor)).max(0.0);
         let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);
@@ -369,12 +370,14 @@ fn search_target(
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn search_frame(
     candidate: approach::Candidate,
     target: &[Point3<f64>],
     scene_world: &[Point3<f64>],
     table: Option<&geom::Plane>,
     shadow: Option<&balance::Shadow>,
+    closing_along_view: f64,
     config: &PlannerConfig,
     d: &mut Diagnostics,
 ) -> FrameSearch {
@@ -427,6 +430,7 @@ fn search_frame(
         scene_world.iter().map(|p| object_from_world * p).collect();
     let obstacles = Obstacles {
         shadow,
+        closing_along_view,
         world_from_object: &frame.world_from_object,
         table,
         points: &scene_points,
