@@ -390,7 +390,37 @@ pub fn evaluate(
     // on the side away from the sensor: open wider by the width times the
     // closing axis's share along the view, as far as the gripper opens.
     let unseen = obstacles.closing_along_view * config.approach.unseen_opening;
-    let opening_m = (window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m).min(g.max_opening_m);
+    let tight = (window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m).min(g.max_opening_m);
+    // Fully open first, where nothing else is in the way: sides seen at a
+    // grazing angle (a can from above) are wider than their points show.
+    let wide = config.approach.open_wide && g.max_opening_m > tight + 1e-6;
+    let (hand, verdict) = if wide {
+        match place(&window, &x, g.max_opening_m, obstacles, config) {
+            (hand, Verdict::Accepted) => (hand, Verdict::Accepted),
+            _ => place(&window, &x, tight, obstacles, config),
+        }
+    } else {
+        place(&window, &x, tight, obstacles, config)
+    };
+    Evaluated {
+        window,
+        xoz: Some(x),
+        hand: Some(hand),
+        verdict,
+    }
+}
+
+/// The hand on `window` opened to `opening_m`: as deep as the object's front
+/// allows (backed off above the table if so configured), then the depth,
+/// occlusion and collision checks.
+fn place(
+    window: &Window,
+    x: &Xoz,
+    opening_m: f64,
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+) -> (HandInObject, Verdict) {
+    let g = &config.gripper;
     let silhouette = (x.z1_m + x.z2_m) / 2.0;
     let palm = x.z_front_m + g.clearance_m;
     let mut tcp_z = palm - g.finger_depth_m / 2.0;
@@ -415,31 +445,16 @@ pub fn evaluate(
         let verdict = Verdict::FingersTooShort {
             needed_m: palm - silhouette,
         };
-        return Evaluated {
-            window,
-            xoz: Some(x),
-            hand: Some(hand),
-            verdict,
-        };
+        return (hand, verdict);
     }
     if let Some(shadow) = obstacles.shadow {
         let fraction = occluded_fraction(&hand, shadow, obstacles.world_from_object, config);
         if fraction > 0.5 {
-            return Evaluated {
-                window,
-                xoz: Some(x),
-                hand: Some(hand),
-                verdict: Verdict::Occluded { fraction },
-            };
+            return (hand, Verdict::Occluded { fraction });
         }
     }
     let verdict = check_hand(&hand, obstacles, config);
-    Evaluated {
-        window,
-        xoz: Some(x),
-        hand: Some(hand),
-        verdict,
-    }
+    (hand, verdict)
 }
 
 /// Axis-aligned box in the object frame.

@@ -349,6 +349,11 @@ pub struct ApproachConfig {
     /// seen at a slant reaches farther on its hidden side than the contour
     /// shows (by r (1 − cos φ) at angle φ). 0 in the paper.
     pub unseen_opening: f64,
+    /// Open the gripper fully where nothing else is in the way (the tight
+    /// opening, seen width + clearance, only where the wide one collides):
+    /// sides seen at a grazing angle — a can from above — are wider than
+    /// their points show. The paper opens to the seen width.
+    pub open_wide: bool,
     /// Ranking across frames: score per unit of |Z1 − Z2| / Z_max [rad].
     pub z_diff_weight_rad: f64,
     /// Ranking: score per unit of how far a contact side or the approach
@@ -375,7 +380,8 @@ impl Default for ApproachConfig {
             reach_band: true,
             stop_above_table: true,
             occlusion_check: true,
-            unseen_opening: 0.5,
+            unseen_opening: 1.0,
+            open_wide: true,
             z_diff_weight_rad: 0.05,
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
@@ -397,6 +403,7 @@ impl ApproachConfig {
             stop_above_table: false,
             occlusion_check: false,
             unseen_opening: 0.0,
+            open_wide: false,
             ..Self::default()
         }
     }

@@ -115,10 +115,14 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
             leading.push(tcp + x * (grid(i) * half_open) + y * v - z * hd);
         }
     }
-    for p in &leading {
+    for (li, p) in leading.iter().enumerate() {
         let start = p - z * back;
         if let Some(hit) = scene.cast_hit(&start, &z) {
             if hit.t < back {
+                if std::env::var_os("GRASPD_JUDGE_DEBUG").is_some() {
+                    eprintln!("judge: leading point {li} ({}) hits {} at {:.3} of {back} (point {:?}); tcp {:?} x {:?} z {:?}",
+                        ["finger-", "finger+", "palm"][li % 3], if hit.table {"table"} else {"object"}, hit.t, hit.point, tcp, x, z);
+                }
                 return failed(if hit.table {
                     Failure::Table
                 } else {
