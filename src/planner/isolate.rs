@@ -102,6 +102,68 @@ pub struct NoObject {
     pub counts: IsolateCounts,
 }
 
+/// Height above the table plane from which points are object points, by
+/// range from the sensor: depth noise grows with range, so the margin is
+/// three standard deviations of the table's own inliers at that range
+/// (bins of 10 cm; bins with few samples take the overall figure), within
+/// [4 mm, the RANSAC threshold].
+struct TableMargin {
+    by_bin: Vec<f64>,
+    overall: f64,
+}
+
+const MARGIN_BIN_M: f64 = 0.1;
+
+impl TableMargin {
+    fn fixed(m: f64) -> Self {
+        Self {
+            by_bin: Vec::new(),
+            overall: m,
+        }
+    }
+
+    fn from_inliers(sample: &[Point3<f64>], plane: &Plane, origin: &Point3<f64>, threshold: f64) -> Self {
+        let lo = 0.006_f64.min(threshold);
+        let mut bins: Vec<(f64, usize)> = Vec::new();
+        let (mut s2, mut n) = (0.0, 0usize);
+        for p in sample {
+            let d = plane.distance(p);
+            if d.abs() > threshold {
+                continue;
+            }
+            let k = (((p - origin).norm() / MARGIN_BIN_M) as usize).min(200);
+            if bins.len() <= k {
+                bins.resize(k + 1, (0.0, 0));
+            }
+            bins[k].0 += d * d;
+            bins[k].1 += 1;
+            s2 += d * d;
+            n += 1;
+        }
+        let overall = (3.0 * (s2 / n.max(1) as f64).sqrt()).clamp(lo, threshold);
+        let by_bin = bins
+            .iter()
+            .map(|&(s, k)| {
+                if k >= 30 {
+                    (3.0 * (s / k as f64).sqrt()).clamp(lo, threshold)
+                } else {
+                    overall
+                }
+            })
+            .collect();
+        Self { by_bin, overall }
+    }
+
+    fn at(&self, range: f64) -> f64 {
+        let k = (range / MARGIN_BIN_M) as usize;
+        self.by_bin.get(k).copied().unwrap_or(self.overall)
+    }
+
+    fn least(&self) -> f64 {
+        self.by_bin.iter().copied().fold(self.overall, f64::min)
+    }
+}
+
 #[inline]
 fn to_point(p: &[f32; 3]) -> Point3<f64> {
     Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)
@@ -190,22 +252,10 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 break;
             };
             let plane = plane.facing(&origin);
-            let margin = cfg.table_margin_m.unwrap_or_else(|| {
-                // 3σ of the sample's inliers about the plane, within [4 mm, threshold].
-                let (mut s2, mut n) = (0.0, 0usize);
-                for p in &sample {
-                    let d = plane.distance(p);
-                    if d.abs() <= cfg.ransac_threshold_m {
-                        s2 += d * d;
-                        n += 1;
-                    }
-                }
-                let sigma = if n > 0 { (s2 / n as f64).sqrt() } else { 0.0 };
-                (3.0 * sigma).clamp(
-                    0.004_f64.min(cfg.ransac_threshold_m),
-                    cfg.ransac_threshold_m,
-                )
-            });
+            let margin = match cfg.table_margin_m {
+                Some(m) => TableMargin::fixed(m),
+                None => TableMargin::from_inliers(&sample, &plane, &origin, cfg.ransac_threshold_m),
+            };
             // No point farther than reach + extent can belong to a reachable
             // object: leave the background out of voxels and clusters.
             let far2 = (cfg.max_object_distance_m + cfg.max_object_extent_m).powi(2);
@@ -217,8 +267,8 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 if d.abs() <= cfg.ransac_threshold_m {
                     inliers += 1;
                 }
-                if d > margin && d <= cfg.max_object_height_m && (p - origin).norm_squared() <= far2
-                {
+                let r2 = (p - origin).norm_squared();
+                if d > margin.at(r2.sqrt()) && d <= cfg.max_object_height_m && r2 <= far2 {
                     above.push(p);
                 }
             }
@@ -257,7 +307,7 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                     counts,
                     cfg.voxel_size_m,
                 );
-                isolated.table_margin_m = margin;
+                isolated.table_margin_m = margin.least();
                 return Ok(isolated);
             }
             let rest: Vec<u32> = pool

@@ -409,6 +409,17 @@ pub fn run(
             };
             let mut pose = camera_pose(&target, distance, elevation, azimuth);
             let first = camera.render(&scene, &pose);
+            if std::env::var("GRASPD_BENCH_DUMP").is_ok_and(|v| v == format!("{family}{k}")) {
+                let iso = isolate::isolate(&first, config);
+                if let Ok(iso) = iso {
+                    let w = pose * first.cloud_from_sensor.inverse();
+                    for p in &iso.object {
+                        let q = w * p;
+                        eprintln!("obj {:.4} {:.4} {:.4}", q.x, q.y, q.z);
+                    }
+                    eprintln!("margin {}", iso.table_margin_m);
+                }
+            }
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 if judge(&scene, &g, &config.gripper).holds_at(0.5) {
                     row.baseline_held += 1;
@@ -433,9 +444,11 @@ pub fn run(
                             let why = j.failure.map_or("needs μ > 0.5", failure_name);
                             if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
                                 eprintln!(
-                                    "{family} #{k} {label}: el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why}; {}",
+                                    "{family} #{k} {label}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why}; object extent {:?}; {}",
+                                    yaw.to_degrees(),
                                     elevation.to_degrees(),
                                     azimuth.to_degrees(),
+                                    plan.object.as_ref().map(|o| o.extent_m),
                                     plan.reason
                                 );
                             }

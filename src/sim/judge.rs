@@ -180,6 +180,9 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     let theta1 = (-n1).angle(&line);
     let theta2 = (-n2).angle(&-line);
     let mut min_mu = theta1.max(theta2).tan().abs();
+    if std::env::var_os("GRASPD_JUDGE_DEBUG").is_some() {
+        eprintln!("judge: contacts {c1:?} n {n1:?} / {c2:?} n {n2:?}; θ {theta1:.2} {theta2:.2}; x {x:?} z {z:?} tcp {tcp:?}");
+    }
     // Lifting: the pads' friction carries the weight (2 μ F ≥ m g), and the
     // pads' torsional friction carries gravity's torque about the contact
     // line, from gripping away from the centre of mass (2 μ F r ≥ τ).
