@@ -156,10 +156,15 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
             }
         }
         let first = hits.iter().map(|h| h.t).fold(f64::INFINITY, f64::min);
-        let patch = hits.iter().filter(|h| h.t <= first + PAD_COMPLIANCE_M);
-        // The patch point whose normal opposes the pad's motion best.
-        let best = patch.max_by(|a, b| (-a.normal).dot(&dir).total_cmp(&(-b.normal).dot(&dir)))?;
-        Some((best.point, best.normal, best.table))
+        let patch: Vec<_> = hits.iter().filter(|h| h.t <= first + PAD_COMPLIANCE_M).collect();
+        // The patch's normal is the one that opposes the pad's motion best;
+        // the contact is the patch's centre: a flat pad on a flat face
+        // pushes through the middle of where they touch, not at one corner.
+        let best = patch
+            .iter()
+            .max_by(|a, b| (-a.normal).dot(&dir).total_cmp(&(-b.normal).dot(&dir)))?;
+        let centre = patch.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / patch.len() as f64;
+        Some((Point3::from(centre), best.normal, patch.iter().any(|h| h.table)))
     };
     let (Some((c1, n1, t1)), Some((c2, n2, t2))) = (contact(-1.0), contact(1.0)) else {
         return failed(Failure::Miss);
@@ -262,7 +267,8 @@ mod tests {
         let g = grasp([-0.015, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
         let j = judge(&box_scene(), &g, &gripper());
         assert_eq!(j.failure, None, "{j:?}");
-        // Square contacts: only the weight (0.36 kg) needs friction.
+        // Square contacts: the weight (0.36 kg) needs friction, and a little
+        // torque: the pads' patches are centred 1.5 cm off the box's centre.
         let weight = 0.06 * 0.06 * 0.2 * DENSITY_KG_M3 * 9.81;
         assert!(
             (j.min_mu - weight / (2.0 * GRIP_FORCE_N)).abs() < 1e-9,
