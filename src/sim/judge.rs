@@ -268,7 +268,7 @@ mod tests {
         let j = judge(&box_scene(), &g, &gripper());
         assert_eq!(j.failure, None, "{j:?}");
         // Square contacts: the weight (0.36 kg) needs friction, and a little
-        // torque: the pads' patches are centred 1.5 cm off the box's centre.
+        // torque: the pads cover x ∈ [−0.03, 0.005], 1.25 cm off the centre.
         let weight = 0.06 * 0.06 * 0.2 * DENSITY_KG_M3 * 9.81;
         assert!(
             (j.min_mu - weight / (2.0 * GRIP_FORCE_N)).abs() < 1e-9,
