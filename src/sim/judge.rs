@@ -270,10 +270,9 @@ mod tests {
         // Square contacts: the weight (0.36 kg) needs friction, and a little
         // torque: the pads cover x ∈ [−0.03, 0.005], 1.25 cm off the centre.
         let weight = 0.06 * 0.06 * 0.2 * DENSITY_KG_M3 * 9.81;
-        assert!(
-            (j.min_mu - weight / (2.0 * GRIP_FORCE_N)).abs() < 1e-9,
-            "{j:?}"
-        );
+        let torque = weight * 0.0125 / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M);
+        assert!(torque > weight / (2.0 * GRIP_FORCE_N));
+        assert!((j.min_mu - torque).abs() < 1e-6, "{j:?}");
         assert_eq!(j.mu_grid, Some(0.2));
         assert!((j.contact_width_m - 0.06).abs() < 1e-9);
         assert!(j.holds_at(0.5));
