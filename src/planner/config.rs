@@ -33,6 +33,7 @@ impl PlannerConfig {
         c.isolate.min_cluster_points = 80;
         c.isolate.min_object_extent_m = 0.02;
         c.isolate.min_object_height_m = 0.0;
+        c.isolate.hidden_support = false;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
         c.search.max_slant_rad = std::f64::consts::FRAC_PI_2;
@@ -153,6 +154,11 @@ pub struct IsolateConfig {
     /// Least height of a cluster's highest point above the table [m]: a
     /// bump of table noise is not an object.
     pub min_object_height_m: f64,
+    /// A cluster higher above the table than `support_gap_m` still stands on
+    /// it when the table under it is hidden from the sensor by the cluster
+    /// itself: seen from nearly straight above, a can shows its lid and
+    /// hardly any side. The paper needs a visible support.
+    pub hidden_support: bool,
 }
 
 impl Default for IsolateConfig {
@@ -175,6 +181,7 @@ impl Default for IsolateConfig {
             support_gap_m: 0.03,
             table_margin_m: None,
             min_object_height_m: 0.008,
+            hidden_support: true,
         }
     }
 }

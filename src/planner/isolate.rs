@@ -288,8 +288,9 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
                             (lo.min(d), hi.max(d))
                         });
-                    lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
-                        && highest >= cfg.min_object_height_m
+                    let standing = lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
+                        || (cfg.hidden_support && foot_hidden(c, &voxels, &plane, &origin, cfg));
+                    standing && highest >= cfg.min_object_height_m
                 })
                 .collect();
             let ordered = select(&candidates, &voxels, &origin, &axis, config);
@@ -444,6 +445,39 @@ fn extents_of(points: &[Point3<f64>]) -> [f64; 3] {
 
 fn extent_of(points: &[Point3<f64>]) -> f64 {
     extents_of(points).iter().copied().fold(0.0, f64::max)
+}
+
+/// Whether the table under a cluster's centroid is hidden from the sensor
+/// by the cluster itself: then a cluster seen only from above (a can's lid,
+/// its sides too steep to return) may stand on the table unseen.
+fn foot_hidden(
+    cluster: &[usize],
+    voxels: &[(Point3<f64>, u64)],
+    plane: &Plane,
+    origin: &Point3<f64>,
+    cfg: &IsolateConfig,
+) -> bool {
+    let n = cluster.len() as f64;
+    let c = Point3::from(
+        cluster
+            .iter()
+            .map(|&i| voxels[i].0.coords)
+            .sum::<Vector3<f64>>()
+            / n,
+    );
+    let foot = c - plane.normal.as_ref() * plane.distance(&c);
+    let ray = foot - origin;
+    let len = ray.norm();
+    if len < 1e-9 {
+        return false;
+    }
+    let dir = ray / len;
+    let near = 1.5 * cfg.voxel_size_m;
+    cluster.iter().any(|&i| {
+        let v = voxels[i].0 - origin;
+        let t = v.dot(&dir);
+        t > 0.0 && t < len && (v - dir * t).norm() <= near
+    })
 }
 
 fn within_reach(

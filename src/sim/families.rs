@@ -472,7 +472,14 @@ pub fn run(
                         count(&mut row.failures, "next view below the table".into());
                     }
                     other => {
-                        let _ = &label;
+                        if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                            eprintln!(
+                                "{family} #{k} {label}: el {:.0}° d {distance:.2}, view {view}: {}: {}",
+                                elevation.to_degrees(),
+                                other.name(),
+                                plan.reason
+                            );
+                        }
                         count(&mut row.failures, other.name().replace('_', " "));
                     }
                 }
