@@ -216,7 +216,9 @@ pub enum Verdict {
         needed_m: f64,
     },
     /// A pad would close from where the sensor could not see: behind the
-    /// object along the view rays (`approach.occlusion_check`).
+    /// object along the view rays (`approach.occlusion_check`), or the seen
+    /// width widened for its unseen side (`approach.unseen_opening`) does
+    /// not fit the gripper.
     Occluded {
         fraction: f64,
     },
@@ -320,8 +322,9 @@ impl Shadow {
 pub struct Obstacles<'a> {
     /// The target's shadow, for `approach.occlusion_check`.
     pub shadow: Option<&'a Shadow>,
-    /// |X · s|: how far the closing axis runs along the direction to the
-    /// sensor (0 = square to the view, 1 = along it).
+    /// X · s: how far the closing axis runs along the direction s to the
+    /// sensor (0 = square to the view, ±1 = along it; positive when the −X
+    /// side faces away from the sensor).
     pub closing_along_view: f64,
     pub world_from_object: &'a Isometry3<f64>,
     /// The table in the world frame, normal up.
@@ -389,8 +392,25 @@ pub fn evaluate(
     // Seen at a slant, a round side's true extreme lies beyond the seen one
     // on the side away from the sensor: open wider by the width times the
     // closing axis's share along the view, as far as the gripper opens.
-    let unseen = obstacles.closing_along_view * config.approach.unseen_opening;
-    let tight = (window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m).min(g.max_opening_m);
+    let along = obstacles.closing_along_view;
+    let unseen = if along.abs() > 0.05 && !flat_far_side(&window, contour, object, along > 0.0) {
+        along.abs() * config.approach.unseen_opening
+    } else {
+        0.0
+    };
+    let needed = window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m;
+    if unseen > 0.0 && needed > g.max_opening_m + 1e-9 {
+        // What was seen fits, but the side the sensor could not see may not.
+        return Evaluated {
+            window,
+            xoz: Some(x),
+            hand: None,
+            verdict: Verdict::Occluded {
+                fraction: along.abs(),
+            },
+        };
+    }
+    let tight = needed.min(g.max_opening_m);
     // Fully open first, where nothing else is in the way: sides seen at a
     // grazing angle (a can from above) are wider than their points show.
     let wide = config.approach.open_wide && g.max_opening_m > tight + 1e-6;
@@ -408,6 +428,33 @@ pub fn evaluate(
         hand: Some(hand),
         verdict,
     }
+}
+
+/// Whether the points along the window's far side (the one facing away from
+/// the sensor: −X when `left`) lie on a surface square to the approach — a
+/// box's top seen to its far edge, where the seen boundary is the real one —
+/// rather than on one curving away, whose far part the sensor did not see.
+fn flat_far_side(window: &Window, contour: &Contour, points: &[Point3<f64>], left: bool) -> bool {
+    const BAND_M: f64 = 0.01;
+    let near: Vec<Point3<f64>> = points
+        .iter()
+        .filter(|p| {
+            contour.row_index(p.y).is_some_and(|n| {
+                let r = &contour.rows[n];
+                window.rows.contains(&n)
+                    && if left {
+                        p.x <= r.left + BAND_M
+                    } else {
+                        p.x >= r.right - BAND_M
+                    }
+            })
+        })
+        .copied()
+        .collect();
+    if near.len() < 6 {
+        return false;
+    }
+    super::geom::principal(&near).is_some_and(|pc| pc.axes[2].z.abs() > 0.85)
 }
 
 /// The hand on `window` opened to `opening_m`: as deep as the object's front

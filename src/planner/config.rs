@@ -36,6 +36,7 @@ impl PlannerConfig {
         c.isolate.hidden_support = false;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
+        c.search.center_weight_rad_per_m = 0.1;
         c.search.max_slant_rad = std::f64::consts::FRAC_PI_2;
         c.search.slant_weight = 0.0;
         c.search.xoz_common_band = false;
@@ -202,8 +203,10 @@ pub struct SearchConfig {
     pub max_delta_rad: f64,
     /// Points within this distance of a row's extreme are boundary points [m].
     pub boundary_band_m: f64,
-    /// Tie-break: δ penalty per metre of window-centre offset from the
-    /// object centroid along Y [rad/m].
+    /// δ penalty per metre of window-centre offset from the object centroid
+    /// along Y [rad/m]. From above, that offset is the lever of gravity
+    /// about the closing axis, which the pads' friction must carry: 3 rad/m
+    /// (1 cm costs 0.03 rad). The paper's tie-break is 0.1.
     pub center_weight_rad_per_m: f64,
     /// Most alternatives returned beside the best grasp.
     pub max_alternatives: u32,
@@ -233,7 +236,7 @@ impl Default for SearchConfig {
             z_diff_max_m: 0.008,
             max_delta_rad: 0.35,
             boundary_band_m: 0.006,
-            center_weight_rad_per_m: 0.1,
+            center_weight_rad_per_m: 3.0,
             max_alternatives: 5,
             max_slant_rad: 0.3,
             slant_weight: 1.0,
