@@ -104,9 +104,13 @@ fn with_axes(
     }
 }
 
-/// The long side of the least-area rectangle around the footprint of
-/// `points` on the plane ⟂ `up` (rotating calipers over its convex hull).
-fn footprint_rectangle_axis(points: &[Point3<f64>], up: &Vector3<f64>) -> Option<Vector3<f64>> {
+/// The least-area rectangle around the footprint of `points` on the plane
+/// ⟂ `up` (rotating calipers over its convex hull): its long side's
+/// direction, and its centre (a point on the vertical through it).
+fn footprint_rectangle(
+    points: &[Point3<f64>],
+    up: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Point3<f64>)> {
     let e1 = any_orthogonal(up);
     let e2 = up.cross(&e1);
     let mut q: Vec<Vector2<f64>> = points
@@ -143,7 +147,7 @@ fn footprint_rectangle_axis(points: &[Point3<f64>], up: &Vector3<f64>) -> Option
     if hull.len() < 3 {
         return None;
     }
-    let mut best: Option<(f64, Vector2<f64>)> = None;
+    let mut best: Option<(f64, Vector2<f64>, Vector2<f64>)> = None;
     for i in 0..hull.len() {
         let Some(d) = (hull[(i + 1) % hull.len()] - hull[i]).try_normalize(1e-12) else {
             continue;
@@ -164,16 +168,17 @@ fn footprint_rectangle_axis(points: &[Point3<f64>], up: &Vector3<f64>) -> Option
         }
         let area = (a1 - a0) * (b1 - b0);
         let long = if a1 - a0 >= b1 - b0 { d } else { n };
-        if best.is_none_or(|(ba, _)| area < ba - 1e-12) {
-            best = Some((area, long));
+        let centre = d * (a0 + a1) / 2.0 + n * (b0 + b1) / 2.0;
+        if best.is_none_or(|(ba, _, _)| area < ba - 1e-12) {
+            best = Some((area, long, centre));
         }
     }
-    let (_, l) = best?;
+    let (_, l, c) = best?;
     let mut y = e1 * l.x + e2 * l.y;
     if y.iter().copied().find(|c| c.abs() > 1e-6).unwrap_or(1.0) < 0.0 {
         y = -y;
     }
-    Some(y.normalize())
+    Some((y.normalize(), Point3::from(e1 * c.x + e2 * c.y)))
 }
 
 /// The frame with approach −`z` that closes level (X ⟂ up): Y is the
@@ -230,10 +235,19 @@ pub fn candidates(
         push("view".into(), view.clone(), true, true);
     }
     let up = Unit::new_normalize(*up);
+    // From above, the frames are centred on the footprint's rectangle (at
+    // the centroid's height): the seen points' centroid leans towards the
+    // faces the sensor sees, the rectangle of a box's top does not.
+    let rect = footprint_rectangle(points, &up);
+    let above = rect.as_ref().map_or(centroid, |(_, c)| {
+        Point3::from(
+            c.coords - up.as_ref() * c.coords.dot(&up) + up.as_ref() * centroid.coords.dot(&up),
+        )
+    });
     if config.top_down {
         push(
             "top_down".into(),
-            frame_along(points, &centroid, *up, &up, spread),
+            frame_along(points, &above, *up, &up, spread),
             false,
             true,
         );
@@ -249,8 +263,8 @@ pub fn candidates(
     if config.top_down {
         // The footprint's least-area rectangle: its sides run along a box's
         // faces even when the footprint is square and PCA is arbitrary.
-        if let Some(y) = footprint_rectangle_axis(points, &up) {
-            let frame = with_axes(&centroid, y.cross(&up), y, *up, spread);
+        if let Some((y, _)) = rect {
+            let frame = with_axes(&above, y.cross(&up), y, *up, spread);
             push("top_down_rect".into(), frame, false, true);
         }
     }
@@ -266,7 +280,7 @@ pub fn candidates(
     // the other pair of faces — square to them, as a box needs. Round
     // things have no preferred faces, and any such pair serves.
     let mut azimuths: Vec<(usize, Vector3<f64>)> = Vec::new();
-    if let Some(u) = footprint_rectangle_axis(points, &up) {
+    if let Some((u, _)) = rect {
         let v = up.cross(&u);
         for (k, a) in [u, -u, v, -v].into_iter().enumerate() {
             if a.dot(&toward) > 0.2 {

@@ -122,7 +122,12 @@ impl TableMargin {
         }
     }
 
-    fn from_inliers(sample: &[Point3<f64>], plane: &Plane, origin: &Point3<f64>, threshold: f64) -> Self {
+    fn from_inliers(
+        sample: &[Point3<f64>],
+        plane: &Plane,
+        origin: &Point3<f64>,
+        threshold: f64,
+    ) -> Self {
         let lo = 0.006_f64.min(threshold);
         let mut bins: Vec<(f64, usize)> = Vec::new();
         let (mut s2, mut n) = (0.0, 0usize);

@@ -339,7 +339,16 @@ fn search_target(
     let mut ranked = Vec::new();
     for candidate in candidates {
         let along = candidate.frame.x().dot(&to_sensor);
-        let f = search_frame(candidate, target, &near, table, shadow.as_ref(), along, config, d);
+        let f = search_frame(
+            candidate,
+            target,
+            &near,
+            table,
+            shadow.as_ref(),
+            along,
+            config,
+            d,
+        );
         let fr = &f.candidate.frame;
         let unseen = fr.x().dot(&to_sensor).abs() + (-fr.z().dot(&to_sensor)).max(0.0);
         let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);

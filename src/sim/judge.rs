@@ -156,15 +156,23 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
             }
         }
         let first = hits.iter().map(|h| h.t).fold(f64::INFINITY, f64::min);
-        let patch: Vec<_> = hits.iter().filter(|h| h.t <= first + PAD_COMPLIANCE_M).collect();
+        let patch: Vec<_> = hits
+            .iter()
+            .filter(|h| h.t <= first + PAD_COMPLIANCE_M)
+            .collect();
         // The patch's normal is the one that opposes the pad's motion best;
         // the contact is the patch's centre: a flat pad on a flat face
         // pushes through the middle of where they touch, not at one corner.
         let best = patch
             .iter()
             .max_by(|a, b| (-a.normal).dot(&dir).total_cmp(&(-b.normal).dot(&dir)))?;
-        let centre = patch.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / patch.len() as f64;
-        Some((Point3::from(centre), best.normal, patch.iter().any(|h| h.table)))
+        let centre =
+            patch.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / patch.len() as f64;
+        Some((
+            Point3::from(centre),
+            best.normal,
+            patch.iter().any(|h| h.table),
+        ))
     };
     let (Some((c1, n1, t1)), Some((c2, n2, t2))) = (contact(-1.0), contact(1.0)) else {
         return failed(Failure::Miss);
