@@ -2,13 +2,14 @@
 //!
 //! The two pads (width `hand_width_m` along the hand's y, length
 //! `finger_depth_m` along its approach z) start `opening_m` apart along the
-//! closing axis x and close until each touches the object; the contact is
-//! the first surface each pad meets (rays cast from a grid on the pad along
-//! the closing direction). The two contacts are in force closure with
-//! friction μ when the line between them lies inside both friction cones, so
-//! the smallest such μ is tan(max(θ1, θ2)), θ the angle between the contact
-//! line and each inward normal — GraspNet-1Billion's metric, reported on
-//! its grid μ ∈ {0.2, 0.4, …, 1.2}. Before that the hand must reach the pose:
+//! closing axis x and close until each touches the object; each pad's
+//! contact is the patch of surface it meets within 2 mm of its first touch
+//! (rays cast from a 9 × 9 grid on the pad along the closing direction). The
+//! two patches are in force closure with friction μ when some point of each
+//! has the line between them inside both friction cones, so the smallest
+//! such μ is tan(max(θ1, θ2)) minimised over the pairs, θ the angle between
+//! the line and each inward normal — GraspNet-1Billion's antipodal metric
+//! for a soft pad, reported on its grid μ ∈ {0.2, 0.4, …, 1.2}. Before that the hand must reach the pose:
 //! fingers and palm swept from the pre-grasp pose along the approach must not
 //! touch the table or the object, and the object must fit the gripper.
 //! Lifting adds two needs of friction: the weight (uniform density) carried
@@ -141,7 +142,9 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     // PAD_COMPLIANCE_M of the first touch is in contact, and the contact
     // normal may be any normal of that patch — at an edge, the face normal
     // best aligned with the closing axis (the edge's normal cone).
-    let contact = |side: f64| -> Option<(Point3<f64>, Vector3<f64>, bool)> {
+    // Each pad's patch: every pad point within PAD_COMPLIANCE_M of its
+    // first touch.
+    let contact = |side: f64| -> Vec<super::Hit> {
         let dir = -x * side;
         let mut hits = Vec::with_capacity(GRID * GRID);
         for i in 0..GRID {
@@ -156,30 +159,20 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
             }
         }
         let first = hits.iter().map(|h| h.t).fold(f64::INFINITY, f64::min);
-        let patch: Vec<_> = hits
-            .iter()
-            .filter(|h| h.t <= first + PAD_COMPLIANCE_M)
-            .collect();
-        // The patch's normal is the one that opposes the pad's motion best;
-        // the contact is the patch's centre: a flat pad on a flat face
-        // pushes through the middle of where they touch, not at one corner.
-        let best = patch
-            .iter()
-            .max_by(|a, b| (-a.normal).dot(&dir).total_cmp(&(-b.normal).dot(&dir)))?;
-        let centre =
-            patch.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / patch.len() as f64;
-        Some((
-            Point3::from(centre),
-            best.normal,
-            patch.iter().any(|h| h.table),
-        ))
+        hits.retain(|h| h.t <= first + PAD_COMPLIANCE_M);
+        hits
     };
-    let (Some((c1, n1, t1)), Some((c2, n2, t2))) = (contact(-1.0), contact(1.0)) else {
+    let (p1, p2) = (contact(-1.0), contact(1.0));
+    if p1.is_empty() || p2.is_empty() {
         return failed(Failure::Miss);
-    };
-    if t1 || t2 {
+    }
+    if p1.iter().chain(&p2).any(|h| h.table) {
         return failed(Failure::Collision);
     }
+    let centre = |p: &[super::Hit]| {
+        Point3::from(p.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / p.len() as f64)
+    };
+    let (c1, c2) = (centre(&p1), centre(&p2));
     let width = (c2 - c1).dot(&x);
     if width <= 0.0 {
         return failed(Failure::Miss);
@@ -187,19 +180,29 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     if width > gripper.max_opening_m {
         return failed(Failure::TooWide);
     }
-    // Normals face the pad that found them (towards the ray): that is the
-    // inward direction a pad pushes along.
-    let line = (c2 - c1).normalize();
-    let theta1 = (-n1).angle(&line);
-    let theta2 = (-n2).angle(&-line);
-    let mut min_mu = theta1.max(theta2).tan().abs();
-    if std::env::var_os("GRASPD_JUDGE_DEBUG").is_some() {
-        eprintln!("judge: contacts {c1:?} n {n1:?} / {c2:?} n {n2:?}; θ {theta1:.2} {theta2:.2}; x {x:?} z {z:?} tcp {tcp:?}");
+    // A pad presses anywhere on its patch: the grasp is in force closure
+    // when some point of each patch has the line between them inside both
+    // friction cones. Normals face the pad that found them (towards the
+    // ray): that is the inward direction a pad pushes along.
+    let mut best = f64::INFINITY;
+    for a in &p1 {
+        for b in &p2 {
+            let Some(line) = (b.point - a.point).try_normalize(1e-9) else {
+                continue;
+            };
+            let theta = (-a.normal).angle(&line).max((-b.normal).angle(&-line));
+            best = best.min(theta);
+        }
+    }
+    let mut min_mu = best.tan().abs();
+    if !best.is_finite() || best >= std::f64::consts::FRAC_PI_2 {
+        min_mu = f64::INFINITY;
     }
     // Lifting: the pads' friction carries the weight (2 μ F ≥ m g), and the
     // pads' torsional friction carries gravity's torque about the contact
     // line, from gripping away from the centre of mass (2 μ F r ≥ τ).
     let mid = c1 + (c2 - c1) / 2.0;
+    let line = (c2 - c1).normalize();
     if let Some((volume, com)) = scene.mass_properties_at(&mid, 0.01) {
         let weight = DENSITY_KG_M3 * volume * 9.81;
         let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
