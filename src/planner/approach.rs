@@ -104,6 +104,18 @@ fn with_axes(
     }
 }
 
+/// The centre of the footprint's least-area rectangle at the height of the
+/// points' centroid: the estimate of where the object's mass is centred
+/// from above (the seen points' centroid leans towards the seen faces).
+pub fn footprint_centre(points: &[Point3<f64>], up: &Vector3<f64>) -> Option<Point3<f64>> {
+    let up = up.try_normalize(1e-9)?;
+    let n = points.len() as f64;
+    let centroid = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n.max(1.0);
+    footprint_rectangle(points, &up).map(|(_, c)| {
+        Point3::from(c.coords - up * c.coords.dot(&up) + up * centroid.dot(&up))
+    })
+}
+
 /// The least-area rectangle around the footprint of `points` on the plane
 /// ⟂ `up` (rotating calipers over its convex hull): its long side's
 /// direction, and its centre (a point on the vertical through it).

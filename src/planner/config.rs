@@ -373,6 +373,10 @@ pub struct ApproachConfig {
     /// vertical [rad]: from above, the lift pulls along the approach and the
     /// arm stays clear of the table.
     pub tilt_weight_rad: f64,
+    /// Ranking: score per metre of gravity's lever about the closing line
+    /// (the horizontal offset of the footprint's centre from it), which the
+    /// pads' torsional friction must carry when lifting [rad/m].
+    pub lever_weight_rad_per_m: f64,
     /// Ranking: score per unit of |X · up|, the closing axis's slope: the
     /// walls of things on a table are near vertical, so a sloping closing
     /// axis meets them at a slant [rad].
@@ -396,6 +400,7 @@ impl Default for ApproachConfig {
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
             level_weight_rad: 0.3,
+            lever_weight_rad_per_m: 3.0,
         }
     }
 }
@@ -599,6 +604,11 @@ impl PlannerConfig {
         non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
         non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
         non_negative("approach.unseen_opening", a.unseen_opening, 10.0)?;
+        non_negative(
+            "approach.lever_weight_rad_per_m",
+            a.lever_weight_rad_per_m,
+            1000.0,
+        )?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;

@@ -329,6 +329,7 @@ fn search_target(
         .collect();
     d.object_frame_ms += ms(t);
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
+    let mass_centre = approach::footprint_centre(target, up).unwrap_or(centroid);
     let shadow = config
         .approach
         .occlusion_check
@@ -359,7 +360,16 @@ fn search_target(
                 continue;
             }
             let z = e.xoz.map_or(0.0, |x| x.z_diff_m) / config.search.z_diff_max_m;
+            // Gravity's lever about the closing line: the horizontal offset
+            // of the mass centre from it.
+            let lever = e.hand.map_or(0.0, |h| {
+                let tcp = fr.world_from_object * Point3::from(h.tcp);
+                let d = mass_centre - tcp;
+                let d = d - fr.x() * d.dot(&fr.x());
+                (d - up * d.dot(up)).norm()
+            });
             let score = e.window.score
+                + a.lever_weight_rad_per_m * lever
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
                 + a.tilt_weight_rad * tilt
