@@ -111,9 +111,8 @@ pub fn footprint_centre(points: &[Point3<f64>], up: &Vector3<f64>) -> Option<Poi
     let up = up.try_normalize(1e-9)?;
     let n = points.len() as f64;
     let centroid = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n.max(1.0);
-    footprint_rectangle(points, &up).map(|(_, c)| {
-        Point3::from(c.coords - up * c.coords.dot(&up) + up * centroid.dot(&up))
-    })
+    footprint_rectangle(points, &up)
+        .map(|(_, c)| Point3::from(c.coords - up * c.coords.dot(&up) + up * centroid.dot(&up)))
 }
 
 /// The least-area rectangle around the footprint of `points` on the plane

@@ -310,6 +310,11 @@ impl Shadow {
         Some((k, d.norm()))
     }
 
+    /// Whether world point `p` is nearer to the sensor than `range`.
+    pub fn nearer_than(&self, p: &Point3<f64>, range: f64) -> bool {
+        (p - self.sensor).norm() < range
+    }
+
     /// Whether world point `p` lies more than `margin` behind what was seen.
     pub fn hides(&self, p: &Point3<f64>, margin: f64) -> bool {
         self.key(p)
@@ -560,6 +565,10 @@ fn occluded_fraction(
 ) -> f64 {
     let g = &config.gripper;
     let [cx, cy, cz] = hand.tcp;
+    let palm = world_from_object * Point3::new(cx, cy, cz + g.finger_depth_m / 2.0);
+    if shadow.nearer_than(&palm, config.sensor.min_range_m) {
+        return 1.0;
+    }
     let mut worst: f64 = 0.0;
     for side in [-1.0, 1.0] {
         let x = cx + side * hand.opening_m / 2.0;
@@ -569,7 +578,8 @@ fn occluded_fraction(
                 let y = cy + (i as f64 - 1.0) * g.hand_width_m / 2.0 * 0.8;
                 let z = cz + (j as f64 - 1.0) * g.finger_depth_m / 2.0 * 0.8;
                 let p = world_from_object * Point3::new(x, y, z);
-                if shadow.hides(&p, 0.01) {
+                // Nearer than the sensor's least range is never seen either.
+                if shadow.hides(&p, 0.01) || shadow.nearer_than(&p, config.sensor.min_range_m) {
                     hidden += 1;
                 }
             }
