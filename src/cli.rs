@@ -132,7 +132,7 @@ enum Command {
 
 #[derive(clap::Args)]
 struct CallArgs {
-    /// Server address (host:port).
+    /// Server address: host:port or http://host:port.
     #[arg(long, default_value = "127.0.0.1:50051")]
     addr: String,
     /// Robot profile id.
@@ -491,9 +491,9 @@ pub fn describe(plan: &Plan, source: &str, world_given: bool) -> String {
                 q4(&next_view.sensor_orientation)
             );
             s += &format!(
-                "rule {:?} after {:?}: α {:.4} rad, β {:+.4} rad, main plane {:.4} m, R {:.3} m\n",
-                next_view.rule,
-                next_view.trigger,
+                "rule {} after {}: α {:.4} rad, β {:+.4} rad, main plane {:.4} m, R {:.3} m\n",
+                next_view.rule.as_str(),
+                next_view.trigger.as_str().replace('_', " "),
                 next_view.alpha_rad,
                 next_view.beta_rad,
                 next_view.main_plane_width_m,
@@ -504,12 +504,12 @@ pub fn describe(plan: &Plan, source: &str, world_given: bool) -> String {
     }
     if let Some(o) = &plan.object {
         s += &format!(
-            "object centre [m], {world}: {} extent X/Y/Z {:.3}/{:.3}/{:.3} m ({:?})\n",
+            "object centre [m], {world}: {} extent X/Y/Z {:.3}/{:.3}/{:.3} m ({})\n",
             v3(&o.world_from_object.position),
             o.extent_m[0],
             o.extent_m[1],
             o.extent_m[2],
-            o.segmentation
+            o.segmentation.as_str()
         );
     }
     let d = &plan.diagnostics;
@@ -672,14 +672,8 @@ fn run_serve(
     })
 }
 
-pub fn parse_codec(s: &str) -> Result<crate::cloud::wire::Codec, String> {
-    use crate::cloud::wire::Codec;
-    match s {
-        "none" => Ok(Codec::None),
-        "zstd" => Ok(Codec::Zstd),
-        "lz4" => Ok(Codec::Lz4),
-        other => Err(format!("--codec {other:?}: not one of none, zstd, lz4")),
-    }
+fn parse_codec(s: &str) -> Result<crate::cloud::wire::Codec, String> {
+    s.parse().map_err(|e| format!("--{e}"))
 }
 
 fn run_call(args: CallArgs) -> Result<(), String> {
@@ -729,9 +723,9 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         "graspd-call",
     )?;
     eprintln!(
-        "sending {} bytes of cloud ({:?}, {})",
+        "sending {} bytes of cloud ({}, {})",
         client::body_bytes(&req),
-        args.encoding,
+        args.encoding.as_str(),
         args.codec
     );
     if args.http {
@@ -744,7 +738,7 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         }
         let (status, _, body) =
             client::http_request(&args.addr, "POST", "/v1/plan", &headers, &body)
-                .map_err(|e| format!("{}: {e}", args.addr))?;
+                .map_err(|e| client::describe_error(&args.addr, &e))?;
         println!("{}", String::from_utf8_lossy(&body));
         return if status == 200 {
             Ok(())
@@ -753,14 +747,11 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         };
     }
     runtime()?.block_on(async move {
-        let mut c = proto::grasp_planner_client::GraspPlannerClient::connect(format!(
-            "http://{}",
-            args.addr
-        ))
-        .await
-        .map_err(|e| format!("{}: {e}", args.addr))?
-        .max_decoding_message_size(64 << 20)
-        .max_encoding_message_size(64 << 20);
+        let channel =
+            client::connect_channel(&args.addr, std::time::Duration::from_secs(5)).await?;
+        let mut c = proto::grasp_planner_client::GraspPlannerClient::new(channel)
+            .max_decoding_message_size(64 << 20)
+            .max_encoding_message_size(64 << 20);
         let mut request = tonic::Request::new(req);
         if let Some(t) = args.timeout_ms {
             request.set_timeout(std::time::Duration::from_millis(t));
@@ -768,7 +759,13 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         let resp = c
             .plan(request)
             .await
-            .map_err(|s| format!("{:?}: {}", s.code(), s.message()))?
+            .map_err(|s| {
+                format!(
+                    "graspd answered {}: {}",
+                    s.code().description(),
+                    s.message()
+                )
+            })?
             .into_inner();
         print!("{}", summarize(&resp));
         Ok(())
@@ -778,9 +775,13 @@ fn run_call(args: CallArgs) -> Result<(), String> {
 /// A `PlanResponse` in words, every number with its frame.
 fn summarize(r: &crate::service::proto::PlanResponse) -> String {
     use crate::service::proto;
-    let outcome = proto::Outcome::try_from(r.outcome)
-        .map(|o| o.as_str_name())
-        .unwrap_or("?");
+    let outcome = match proto::Outcome::try_from(r.outcome) {
+        Ok(proto::Outcome::Grasp) => "grasp",
+        Ok(proto::Outcome::NextView) => "next view",
+        Ok(proto::Outcome::NoObject) => "no object",
+        Ok(proto::Outcome::NoGrasp) => "no grasp",
+        _ => "unknown outcome",
+    };
     let pose = |p: &Option<proto::Pose>| match p {
         Some(proto::Pose {
             position: Some(t),

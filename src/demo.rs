@@ -98,8 +98,13 @@ pub fn run(seed: u64, object: Option<&str>, out: &Path) -> Result<(), String> {
             }
             let j = judge(&world.scene, grasp, &world.robot.planner.gripper);
             match j.failure {
-                None => println!("judge: holds — least friction for force closure μ = {:.3} (grid {:?}); holds at μ = 0.5: {}", j.min_mu, j.mu_grid, j.holds_at(0.5)),
-                Some(f) => println!("judge: does not hold ({f:?})"),
+                None => println!(
+                    "judge: holds — least friction for force closure μ = {:.3} ({}); holds at μ = 0.5: {}",
+                    j.min_mu,
+                    j.mu_grid.map_or("above the GraspNet grid".to_string(), |g| format!("GraspNet grid {g}")),
+                    if j.holds_at(0.5) { "yes" } else { "no" }
+                ),
+                Some(f) => println!("judge: does not hold ({})", f.as_str()),
             }
         }
         None => println!(

@@ -123,12 +123,11 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         rt.block_on(async {
             let mut v = Vec::new();
             for _ in &spec.robots {
-                let ch = tonic::transport::Endpoint::from_shared(format!("http://{addr}"))
-                    .map_err(|e| e.to_string())?
-                    .tcp_nodelay(true)
-                    .connect()
-                    .await
-                    .map_err(|e| format!("{addr}: {e}"))?;
+                let ch = crate::service::client::connect_channel(
+                    &addr,
+                    std::time::Duration::from_secs(5),
+                )
+                .await?;
                 v.push(
                     GraspPlannerClient::new(ch)
                         .max_encoding_message_size(64 << 20)
@@ -246,7 +245,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
             None => format!("closed loop, {} callers", spec.concurrency.max(1)),
         },
         robots: spec.robots.len(),
-        encoding: format!("{:?} + {:?}", spec.encoding, spec.codec),
+        encoding: format!("{} + {}", spec.encoding.as_str(), spec.codec),
         transport: if spec.http {
             "HTTP/JSON".into()
         } else {

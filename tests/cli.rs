@@ -189,11 +189,38 @@ fn serve_exits_cleanly_on_sigterm() {
     // A call from a "second terminal", over gRPC and over HTTP.
     let (ok, text, err) = graspd(&["call", "--synthetic", "bottle", "--addr", &addr]);
     assert!(ok, "{err}");
-    assert!(text.starts_with("OUTCOME_GRASP: "), "{text}");
+    assert!(text.starts_with("grasp: "), "{text}");
     assert!(
         text.contains("frame world") && text.contains("grasp TCP: ("),
         "{text}"
     );
+    // The address as tonic and grpcurl users write it, with the scheme.
+    let (ok, text, err) = graspd(&[
+        "call",
+        "--synthetic",
+        "can",
+        "--addr",
+        &format!("http://{addr}/"),
+    ]);
+    assert!(ok, "{err}");
+    assert!(text.starts_with("grasp: "), "{text}");
+    // Nothing listening: the error names the address and what happened.
+    let (ok, _, err) = graspd(&["call", "--synthetic", "can", "--addr", "127.0.0.1:1"]);
+    assert!(!ok);
+    assert!(
+        err.contains("127.0.0.1:1") && err.contains("refused"),
+        "{err}"
+    );
+    let (ok, _, err) = graspd(&[
+        "call",
+        "--synthetic",
+        "can",
+        "--addr",
+        "https://x:1",
+        "--http",
+    ]);
+    assert!(!ok);
+    assert!(err.contains("https://x:1") && err.contains("TLS"), "{err}");
     let (ok, text, err) = graspd(&["call", "--synthetic", "bottle", "--addr", &addr, "--http"]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -348,7 +375,7 @@ fn ur5_client_drives_a_controller_only_with_execute() {
     let args: Vec<&str> = robot_args.iter().map(String::as_str).collect();
     let (ok, text, err) = graspd(&args);
     assert!(ok, "{err}");
-    assert!(text.contains("URControl [5, 11, 0, 0]"), "{text}");
+    assert!(text.contains("URControl 5.11.0.0"), "{text}");
     assert!(text.contains("printed only (no --execute)"), "{text}");
     assert!(text.contains("GRASPD_CAPTURE="), "{text}");
     assert!(c.state().programs.is_empty(), "a dry run sends nothing");

@@ -37,6 +37,35 @@ pub enum Codec {
     Lz4,
 }
 
+impl Codec {
+    /// The name used on the command line and in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Zstd => "zstd",
+            Self::Lz4 => "lz4",
+        }
+    }
+}
+
+impl std::fmt::Display for Codec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Codec {
+    type Err = String;
+
+    /// `none`, `zstd` or `lz4`; the error names the choices.
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::None, Self::Zstd, Self::Lz4]
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| format!("codec {s:?}: not one of none, zstd, lz4"))
+    }
+}
+
 /// A bad body, naming the field and the limit or mismatch.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field}: {problem}")]

@@ -34,6 +34,16 @@ pub enum Segmentation {
     Segmented,
 }
 
+impl Segmentation {
+    /// The name used in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Table => "table",
+            Self::Segmented => "segmented",
+        }
+    }
+}
+
 /// The table plane found in the cloud frame.
 #[derive(Debug, Clone, Copy)]
 pub struct Table {

@@ -19,6 +19,100 @@ pub enum Encoding {
     Depth,
 }
 
+impl Encoding {
+    /// The name used on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Float32 => "float32",
+            Self::Quantized => "quantized",
+            Self::Depth => "depth",
+        }
+    }
+}
+
+/// A graspd address as users write it: `host:port`, `http://host:port` (as
+/// tonic and grpcurl users do) or `[::1]:50051`; a trailing `/` is fine.
+/// Returns `host:port`. `https://` is refused by name: graspd serves plain
+/// TCP (TLS is not built yet).
+pub fn parse_address(addr: &str) -> Result<String, String> {
+    let a = addr.trim();
+    let rest = if let Some(r) = a.strip_prefix("http://") {
+        r
+    } else if a.starts_with("https://") {
+        return Err(format!(
+            "--addr {addr}: https:// needs TLS, which graspd does not serve yet; use http://HOST:PORT or HOST:PORT"
+        ));
+    } else if let Some((scheme, _)) = a.split_once("://") {
+        return Err(format!(
+            "--addr {addr}: scheme {scheme}:// is not one graspd speaks; use HOST:PORT or http://HOST:PORT"
+        ));
+    } else {
+        a
+    };
+    let rest = rest.trim_end_matches('/');
+    if rest.contains('/') {
+        return Err(format!(
+            "--addr {addr}: a path is not part of a graspd address; use HOST:PORT"
+        ));
+    }
+    let (host, port) = match rest.rsplit_once(':') {
+        Some((h, p)) if !h.is_empty() && (!h.contains(':') || h.starts_with('[')) => (h, p),
+        _ => {
+            return Err(format!(
+                "--addr {addr}: expected HOST:PORT (e.g. 127.0.0.1:50051 or http://localhost:50051)"
+            ))
+        }
+    };
+    match port.parse::<u16>() {
+        Ok(p) if p > 0 => Ok(format!("{host}:{p}")),
+        _ => Err(format!(
+            "--addr {addr}: port {port:?} is not a number from 1 to 65535"
+        )),
+    }
+}
+
+/// A connection error in words, with its causes: tonic's own text is only
+/// "transport error".
+pub fn describe_error(addr: &str, e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let t = c.to_string();
+        if !text.contains(&t) {
+            text += &format!(": {t}");
+        }
+        cause = c.source();
+    }
+    let hint = if text.contains("refused") {
+        " (nothing listens there: is graspd serve running, on that port?)"
+    } else if text.contains("timed out") || text.contains("deadline") {
+        " (no answer: check the host, the network and any firewall)"
+    } else if text.contains("No route") || text.contains("unreachable") {
+        " (no route to that host)"
+    } else if text.contains("failed to lookup") || text.contains("Name or service") {
+        " (the host name does not resolve)"
+    } else {
+        ""
+    };
+    format!("cannot reach graspd at {addr}: {text}{hint}")
+}
+
+/// A gRPC channel to graspd at `addr` (any form [`parse_address`] takes),
+/// giving up after `connect_timeout`.
+pub async fn connect_channel(
+    addr: &str,
+    connect_timeout: std::time::Duration,
+) -> Result<tonic::transport::Channel, String> {
+    let host_port = parse_address(addr)?;
+    tonic::transport::Endpoint::from_shared(format!("http://{host_port}"))
+        .map_err(|e| format!("--addr {addr}: {e}"))?
+        .connect_timeout(connect_timeout)
+        .tcp_nodelay(true)
+        .connect()
+        .await
+        .map_err(|e| describe_error(&host_port, &e))
+}
+
 pub fn codec_to_proto(c: Codec) -> i32 {
     match c {
         Codec::None => proto::Codec::None as i32,
@@ -187,6 +281,7 @@ pub fn http_request(
     body: &[u8],
 ) -> std::io::Result<HttpAnswer> {
     use std::io::{Read, Write};
+    let addr = &parse_address(addr).map_err(std::io::Error::other)?;
     let mut s = std::net::TcpStream::connect(addr)?;
     s.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
     let mut head = format!(
@@ -377,4 +472,38 @@ pub fn answer_from_response(
         reason: r.reason.clone(),
         plan_ms: r.diagnostics.as_ref().map_or(0.0, |d| d.total_ms),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_address;
+
+    #[test]
+    fn addresses_in_every_form_users_write() {
+        for (given, want) in [
+            ("127.0.0.1:50051", "127.0.0.1:50051"),
+            ("http://127.0.0.1:50051", "127.0.0.1:50051"),
+            ("http://localhost:50051/", "localhost:50051"),
+            (" [::1]:50051 ", "[::1]:50051"),
+            ("http://[::1]:7", "[::1]:7"),
+        ] {
+            assert_eq!(parse_address(given).unwrap(), want, "{given}");
+        }
+    }
+
+    #[test]
+    fn bad_addresses_say_what_is_wrong() {
+        for (given, says) in [
+            ("https://graspd:50051", "TLS"),
+            ("grpc://graspd:50051", "scheme grpc://"),
+            ("localhost", "HOST:PORT"),
+            ("localhost:0", "port"),
+            ("localhost:99999", "port"),
+            ("http://h:1/v1/plan", "path"),
+            ("::1:50051", "HOST:PORT"),
+        ] {
+            let e = parse_address(given).unwrap_err();
+            assert!(e.contains(says) && e.contains(given.trim()), "{given}: {e}");
+        }
+    }
 }

@@ -42,6 +42,19 @@ pub enum Failure {
     Slips,
 }
 
+impl Failure {
+    /// In words.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Miss => "a pad closes on nothing",
+            Self::TooWide => "wider than the gripper opens",
+            Self::Table => "a finger or the palm goes into the table",
+            Self::Collision => "a finger or the palm hits the object on the way in",
+            Self::Slips => "slips even at μ = 1.2",
+        }
+    }
+}
+
 /// The judge's verdict.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Judgement {

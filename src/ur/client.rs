@@ -418,7 +418,7 @@ fn encode(
         "encode",
         "sensor optical frame",
         format!(
-            "{what} + {codec:?}: {} bytes in {:.1} ms",
+            "{what} + {codec}: {} bytes in {:.1} ms",
             client::body_bytes(&req),
             t.elapsed().as_secs_f64() * 1e3
         ),

@@ -141,7 +141,12 @@ fn run_command(cmd: String) -> impl FnMut(&mut Log) -> Result<PointCloud, String
 
 pub fn run(a: Ur5Args) -> Result<(), String> {
     let encoding = match a.encoding {
-        Some(e) => Some((e, crate::cli::parse_codec(&a.codec)?)),
+        Some(e) => Some((
+            e,
+            a.codec
+                .parse::<crate::cloud::wire::Codec>()
+                .map_err(|e| format!("--{e}"))?,
+        )),
         None => None,
     };
     let options = Options {
@@ -221,9 +226,13 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
                 .next()
                 .ok_or_else(|| format!("--robot-host {host}: resolves to nothing"))?;
         println!(
-            "UR controller {host}: RTDE {}, URControl {:?}; moves {}",
+            "UR controller {host}: RTDE {}, URControl {}; moves {}",
             a.rtde_port,
-            rtde.controller_version,
+            rtde.controller_version
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join("."),
             if a.execute {
                 "EXECUTED (--execute)"
             } else {
@@ -288,7 +297,7 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
             let j = crate::sim::judge::judge(&world.scene, grasp, &world.robot.planner.gripper);
             match j.failure {
                 None => println!("judge: holds, least μ for force closure {:.3}", j.min_mu),
-                Some(f) => println!("judge: does not hold ({f:?})"),
+                Some(f) => println!("judge: does not hold ({})", f.as_str()),
             }
         }
         s

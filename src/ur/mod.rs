@@ -57,24 +57,17 @@ impl Graspd {
     async fn dial(addr: &str, patience: Duration) -> Result<GrpcClient, String> {
         let until = std::time::Instant::now() + patience;
         loop {
-            match GrpcClient::connect(format!("http://{addr}")).await {
-                Ok(c) => return Ok(c.max_encoding_message_size(64 << 20)),
-                Err(e) if std::time::Instant::now() > until => {
-                    // tonic's own message is only "transport error": add the causes.
-                    let mut text = format!("graspd at {addr}: {e}");
-                    let mut cause = std::error::Error::source(&e);
-                    while let Some(c) = cause {
-                        text += &format!(": {c}");
-                        cause = c.source();
-                    }
-                    return Err(text);
+            match crate::service::client::connect_channel(addr, Duration::from_secs(2)).await {
+                Ok(c) => return Ok(GrpcClient::new(c).max_encoding_message_size(64 << 20)),
+                Err(e) if e.starts_with("--addr") || std::time::Instant::now() > until => {
+                    return Err(e)
                 }
                 Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
             }
         }
     }
 
-    /// Connects to a running graspd at `addr` (host:port).
+    /// Connects to a running graspd at `addr` (host:port or http://host:port).
     pub fn connect(addr: &str) -> Result<Self, String> {
         let rt = Self::runtime()?;
         let client = rt.block_on(Self::dial(addr, Duration::from_secs(2)))?;
