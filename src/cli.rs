@@ -34,9 +34,10 @@ enum Command {
         /// Built-in object (bottle, cup, box, can, spray, beer, mayo) or a mesh path.
         #[arg(long)]
         object: Option<String>,
-        /// Folder for demo_scene.svg and demo_plan.svg.
-        #[arg(long, default_value = ".")]
-        out: PathBuf,
+        /// Folder for demo_scene.svg and demo_plan.svg (default: graspd-demo
+        /// in the system's temporary folder; the demo prints where).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Load a running graspd as R robots would: open loop at a fixed rate
     /// (latency from each request's intended send time) or closed loop.
@@ -251,6 +252,7 @@ pub fn main() -> ExitCode {
                     .duration_since(std::time::UNIX_EPOCH)
                     .map_or(1, |d| d.as_secs() % 100_000)
             });
+            let out = out.unwrap_or_else(|| std::env::temp_dir().join("graspd-demo"));
             crate::demo::run(seed, object.as_deref(), &out)
         }
         Command::SimBench {

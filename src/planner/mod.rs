@@ -24,7 +24,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 pub use config::PlannerConfig;
-pub use outcome::{Diagnostics, Grasp, NextView, Outcome, Plan, Pose};
+pub use outcome::{Answer, Diagnostics, Grasp, NextView, Outcome, Plan, Pose};
 
 use crate::cloud::PointCloud;
 use balance::{Evaluated, Obstacles, Verdict};

@@ -218,3 +218,23 @@ pub struct Plan {
     pub object: Option<ObjectInfo>,
     pub diagnostics: Diagnostics,
 }
+
+/// What a closed loop needs of a plan: the outcome, why, and the planner's
+/// time. Built from a [`Plan`] in-process, or from a `PlanResponse` over the
+/// wire, so the simulator and the UR client drive either the same way.
+#[derive(Debug, Clone)]
+pub struct Answer {
+    pub outcome: Outcome,
+    pub reason: String,
+    pub plan_ms: f64,
+}
+
+impl From<Plan> for Answer {
+    fn from(p: Plan) -> Self {
+        Self {
+            outcome: p.outcome,
+            reason: p.reason,
+            plan_ms: p.diagnostics.total_ms,
+        }
+    }
+}

@@ -403,9 +403,7 @@ pub fn plan_request_json(req: &proto::PlanRequest) -> serde_json::Value {
 
 /// The loop's view of a `PlanResponse`, so that the simulator's closed loop
 /// runs through a server exactly as in-process.
-pub fn answer_from_response(
-    r: &proto::PlanResponse,
-) -> Result<crate::sim::episode::Answer, String> {
+pub fn answer_from_response(r: &proto::PlanResponse) -> Result<crate::planner::Answer, String> {
     use crate::planner::next_view::{Rule, Trigger};
     use crate::planner::{Grasp, NextView, Outcome, Pose};
     let pose = |p: &Option<proto::Pose>| -> Result<Pose, String> {
@@ -467,7 +465,7 @@ pub fn answer_from_response(
         Ok(proto::Outcome::NoGrasp) => Outcome::NoGrasp,
         _ => return Err(format!("outcome {} is not one graspd sends", r.outcome)),
     };
-    Ok(crate::sim::episode::Answer {
+    Ok(crate::planner::Answer {
         outcome,
         reason: r.reason.clone(),
         plan_ms: r.diagnostics.as_ref().map_or(0.0, |d| d.total_ms),

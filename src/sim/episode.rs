@@ -10,30 +10,12 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use super::judge::{judge, Judgement};
 use super::{look_at, Camera, Scene};
 use crate::cloud::PointCloud;
-use crate::planner::{NextView, Outcome, Plan};
+pub use crate::planner::Answer;
+use crate::planner::{NextView, Outcome};
 use crate::robot::{IkOptions, RobotProfile};
 
 /// A UR5 pose with the arm up and the wrist pointing forward.
 pub const UR5_HOME: [f64; 6] = [0.0, -1.9, 1.9, -1.57, -1.57, 0.0];
-
-/// What the loop needs of a plan: the outcome, why, and the planner's time.
-/// Built from a [`Plan`] in-process, or from a `PlanResponse` over the wire.
-#[derive(Debug, Clone)]
-pub struct Answer {
-    pub outcome: Outcome,
-    pub reason: String,
-    pub plan_ms: f64,
-}
-
-impl From<Plan> for Answer {
-    fn from(p: Plan) -> Self {
-        Self {
-            outcome: p.outcome,
-            reason: p.reason,
-            plan_ms: p.diagnostics.total_ms,
-        }
-    }
-}
 
 /// How an episode ended.
 #[derive(Debug, Clone)]

@@ -21,11 +21,11 @@ use super::rtde;
 use super::script::{self, Limits, Step};
 use crate::cloud::wire::Codec;
 use crate::cloud::PointCloud;
+use crate::planner::Answer;
 use crate::planner::{Outcome, Pose};
 use crate::robot::RobotProfile;
 use crate::service::client::{self, Encoding};
 use crate::service::proto;
-use crate::sim::episode::Answer;
 
 /// The step log: each line timed from the start of the session.
 pub struct Log {
