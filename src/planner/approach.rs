@@ -158,25 +158,45 @@ fn footprint_rectangle(
     if hull.len() < 3 {
         return None;
     }
+    // Rotating calipers: one side of the least-area rectangle lies on a
+    // hull edge; as the edges turn, the extreme points along the edge and
+    // across it only move forward, so each is tracked by a pointer.
+    let h = hull.len();
     let mut best: Option<(f64, Vector2<f64>, Vector2<f64>)> = None;
-    for i in 0..hull.len() {
-        let Some(d) = (hull[(i + 1) % hull.len()] - hull[i]).try_normalize(1e-12) else {
+    let (mut j, mut k, mut m) = (0usize, 0usize, 0usize);
+    let mut started = false;
+    let advance = |at: &mut usize, key: &dyn Fn(&Vector2<f64>) -> f64| {
+        for _ in 0..h {
+            let next = (*at + 1) % h;
+            if key(&hull[next]) >= key(&hull[*at]) - 1e-15 && next != *at {
+                *at = next;
+            } else {
+                break;
+            }
+        }
+    };
+    for i in 0..h {
+        let Some(d) = (hull[(i + 1) % h] - hull[i]).try_normalize(1e-12) else {
             continue;
         };
         let n = Vector2::new(-d.y, d.x);
-        let (mut a0, mut a1, mut b0, mut b1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in &hull {
-            let (a, b) = (p.dot(&d), p.dot(&n));
-            a0 = a0.min(a);
-            a1 = a1.max(a);
-            b0 = b0.min(b);
-            b1 = b1.max(b);
+        if !started {
+            let arg = |key: &dyn Fn(&Vector2<f64>) -> f64| {
+                (0..h)
+                    .max_by(|&a, &b| key(&hull[a]).total_cmp(&key(&hull[b])))
+                    .unwrap_or(0)
+            };
+            j = arg(&|p| p.dot(&d));
+            k = arg(&|p| p.dot(&n));
+            m = arg(&|p| -p.dot(&d));
+            started = true;
+        } else {
+            advance(&mut j, &|p| p.dot(&d));
+            advance(&mut k, &|p| p.dot(&n));
+            advance(&mut m, &|p| -p.dot(&d));
         }
+        let (a0, a1) = (hull[m].dot(&d), hull[j].dot(&d));
+        let (b0, b1) = (hull[i].dot(&n), hull[k].dot(&n));
         let area = (a1 - a0) * (b1 - b0);
         let long = if a1 - a0 >= b1 - b0 { d } else { n };
         let centre = d * (a0 + a1) / 2.0 + n * (b0 + b1) / 2.0;
@@ -379,6 +399,45 @@ mod tests {
             .filter(|c| c.name.starts_with("tilted") || c.name.starts_with("side"))
         {
             assert!(cand.frame.x().dot(&up).abs() < 1e-9, "{}", cand.name);
+        }
+    }
+
+    #[test]
+    fn the_footprint_rectangle_follows_a_turned_box_even_when_square() {
+        for deg in [0.0f64, 17.0, 45.0, 71.0] {
+            for (w, l) in [(0.04, 0.04), (0.03, 0.08)] {
+                // A w × l box footprint turned by `deg`, its hull sampled densely,
+                // with a few points inside.
+                let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians());
+                let mut pts = Vec::new();
+                for i in 0..=40 {
+                    let t = i as f64 / 40.0;
+                    for (x, y) in [
+                        (-w / 2.0 + w * t, -l / 2.0),
+                        (-w / 2.0 + w * t, l / 2.0),
+                        (-w / 2.0, -l / 2.0 + l * t),
+                        (w / 2.0, -l / 2.0 + l * t),
+                        (0.3 * w * (t - 0.5), 0.2 * l * (0.5 - t)),
+                    ] {
+                        pts.push(Point3::from(r * Vector3::new(x + 0.4, y - 0.1, 0.02)));
+                    }
+                }
+                let (axis, centre) = footprint_rectangle(&pts, &Vector3::z()).unwrap();
+                // The axis is along one of the box's sides (the long one when
+                // there is one), the centre the box's.
+                let side = r * Vector3::y();
+                let cos = axis.dot(&side).abs();
+                if w < l {
+                    assert!(cos > 0.999, "{deg}°, {w}×{l}: axis {axis:?}");
+                } else {
+                    assert!(cos > 0.999 || cos < 0.001, "{deg}°: axis {axis:?}");
+                }
+                let c = r * Vector3::new(0.4, -0.1, 0.0);
+                assert!(
+                    ((centre.x - c.x).powi(2) + (centre.y - c.y).powi(2)).sqrt() < 1e-6,
+                    "{deg}°: centre {centre:?}"
+                );
+            }
         }
     }
 

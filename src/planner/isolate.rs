@@ -120,6 +120,7 @@ pub struct NoObject {
 struct TableMargin {
     by_bin: Vec<f64>,
     overall: f64,
+    least: f64,
 }
 
 const MARGIN_BIN_M: f64 = 0.1;
@@ -129,6 +130,7 @@ impl TableMargin {
         Self {
             by_bin: Vec::new(),
             overall: m,
+            least: m,
         }
     }
 
@@ -156,7 +158,7 @@ impl TableMargin {
             n += 1;
         }
         let overall = (3.0 * (s2 / n.max(1) as f64).sqrt()).clamp(lo, threshold);
-        let by_bin = bins
+        let by_bin: Vec<f64> = bins
             .iter()
             .map(|&(s, k)| {
                 if k >= 30 {
@@ -166,7 +168,12 @@ impl TableMargin {
                 }
             })
             .collect();
-        Self { by_bin, overall }
+        let least = by_bin.iter().copied().fold(overall, f64::min);
+        Self {
+            by_bin,
+            overall,
+            least,
+        }
     }
 
     fn at(&self, range: f64) -> f64 {
@@ -175,7 +182,7 @@ impl TableMargin {
     }
 
     fn least(&self) -> f64 {
-        self.by_bin.iter().copied().fold(self.overall, f64::min)
+        self.least
     }
 }
 
@@ -282,8 +289,11 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 if d.abs() <= cfg.ransac_threshold_m {
                     inliers += 1;
                 }
+                if d <= margin.least() || d > cfg.max_object_height_m {
+                    continue;
+                }
                 let r2 = (p - origin).norm_squared();
-                if d > margin.at(r2.sqrt()) && d <= cfg.max_object_height_m && r2 <= far2 {
+                if r2 <= far2 && d > margin.at(r2.sqrt()) {
                     above.push(p);
                 }
             }

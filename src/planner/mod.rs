@@ -247,6 +247,9 @@ fn plan_inner(
     answer(outcome, reason, Some(s.info.clone()), d)
 }
 
+/// Accepted windows kept per frame when several frames are searched.
+const PER_FRAME_WINDOWS: usize = 2;
+
 /// Stages D–G in one approach frame.
 struct FrameSearch {
     candidate: approach::Candidate,
@@ -454,7 +457,13 @@ fn search_frame(
         table,
         points: &scene_points,
     };
-    let wanted = 1 + config.search.max_alternatives as usize;
+    // With one frame (the paper's) every answer comes from it; with more,
+    // a frame's best few windows are enough to rank across frames.
+    let wanted = if config.approach.frames_searched() > 1 {
+        PER_FRAME_WINDOWS
+    } else {
+        1 + config.search.max_alternatives as usize
+    };
     let mut accepted = 0;
     for w in balance::windows(&contour, &zone, config) {
         let e = balance::evaluate(w, &contour, &object, &obstacles, config);
