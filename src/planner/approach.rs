@@ -430,7 +430,7 @@ mod tests {
                 if w < l {
                     assert!(cos > 0.999, "{deg}°, {w}×{l}: axis {axis:?}");
                 } else {
-                    assert!(cos > 0.999 || cos < 0.001, "{deg}°: axis {axis:?}");
+                    assert!(!(0.001..=0.999).contains(&cos), "{deg}°: axis {axis:?}");
                 }
                 let c = r * Vector3::new(0.4, -0.1, 0.0);
                 assert!(
