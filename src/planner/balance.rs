@@ -168,19 +168,18 @@ pub fn xoz(
             .iter()
             .filter(|z| (lo..=hi).contains(*z))
             .fold((0.0, 0usize), |(s, n), z| (s + z, n + 1));
-        s / n.max(1) as f64
+        (n > 0).then(|| s / n as f64)
     };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let ((lo1, hi1), (lo2, hi2)) = (range(&left), range(&right));
-    let (lo, hi) = (lo1.max(lo2), hi1.min(hi2));
-    let (z1, z2) = if common_band && lo <= hi {
-        (mean_within(&left, lo, hi), mean_within(&right, lo, hi))
-    } else {
-        let all = (f64::NEG_INFINITY, f64::INFINITY);
-        (
-            mean_within(&left, all.0, all.1),
-            mean_within(&right, all.0, all.1),
-        )
-    };
+    // The band both sides were seen in, give or take 2 mm of depth noise (a
+    // box's far side may be seen at its top edge only: a band of width 0).
+    let (lo, hi) = (lo1.max(lo2) - 0.002, hi1.min(hi2) + 0.002);
+    // Both sides need points in the common band; else the plain means.
+    let common = (common_band && lo <= hi)
+        .then(|| mean_within(&left, lo, hi).zip(mean_within(&right, lo, hi)))
+        .flatten();
+    let (z1, z2) = common.unwrap_or_else(|| (mean(&left), mean(&right)));
     Some(Xoz {
         z1_m: z1,
         z2_m: z2,

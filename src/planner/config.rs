@@ -400,7 +400,7 @@ impl Default for ApproachConfig {
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
             level_weight_rad: 0.3,
-            lever_weight_rad_per_m: 3.0,
+            lever_weight_rad_per_m: 10.0,
         }
     }
 }

@@ -127,6 +127,12 @@ pub fn run(
                         2 => row.views_2 += 1,
                         _ => row.views_more += 1,
                     }
+                    if !j.holds_at(0.5) && std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                        eprintln!(
+                            "{name}: min μ {:.3} ({}): {}",
+                            j.min_mu, grasp.approach, ep.plan.reason
+                        );
+                    }
                     if j.holds_at(0.5) {
                         row.success_mu_05 += 1;
                         if arm_can_execute(&robot, grasp, &ep.joints) {

@@ -219,6 +219,13 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     if let Some((volume, com)) = scene.mass_properties_at(&mid, 0.01) {
         let weight = DENSITY_KG_M3 * volume * 9.81;
         let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
+        if std::env::var_os("GRASPD_JUDGE_DEBUG").is_some() {
+            eprintln!(
+                "judge: cone μ {min_mu:.3}, weight {weight:.2} N (μ {:.3}), torque {torque:.3} N·m (μ {:.3}), com {com:?} mid {mid:?}",
+                weight / (2.0 * GRIP_FORCE_N),
+                torque / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M)
+            );
+        }
         min_mu = min_mu
             .max(weight / (2.0 * GRIP_FORCE_N))
             .max(torque / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M));
