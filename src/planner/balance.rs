@@ -215,9 +215,8 @@ pub enum Verdict {
         needed_m: f64,
     },
     /// A pad would close from where the sensor could not see: behind the
-    /// object along the view rays (`approach.occlusion_check`), or the seen
-    /// width widened for its unseen side (`approach.unseen_opening`) does
-    /// not fit the gripper.
+    /// object along the view rays, or nearer the sensor than its least
+    /// range (`approach.occlusion_check`).
     Occluded {
         fraction: f64,
     },
@@ -403,17 +402,6 @@ pub fn evaluate(
         0.0
     };
     let needed = window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m;
-    if unseen > 0.0 && needed > g.max_opening_m + 1e-9 {
-        // What was seen fits, but the side the sensor could not see may not.
-        return Evaluated {
-            window,
-            xoz: Some(x),
-            hand: None,
-            verdict: Verdict::Occluded {
-                fraction: along.abs(),
-            },
-        };
-    }
     let tight = needed.min(g.max_opening_m);
     // Fully open first, where nothing else is in the way: sides seen at a
     // grazing angle (a can from above) are wider than their points show.
