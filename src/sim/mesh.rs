@@ -113,14 +113,24 @@ impl Mesh {
                 triangles.push([ring(i, k), ring(i + 1, k + 1), ring(i + 1, k)]);
             }
         }
-        for (i, z) in [
-            (0, profile.first().map_or(0.0, |p| p.0)),
-            (profile.len() - 1, profile.last().map_or(0.0, |p| p.0)),
+        for (i, z, bottom) in [
+            (0, profile.first().map_or(0.0, |p| p.0), true),
+            (
+                profile.len() - 1,
+                profile.last().map_or(0.0, |p| p.0),
+                false,
+            ),
         ] {
             let c = vertices.len() as u32;
             vertices.push(Point3::new(0.0, 0.0, z));
             for k in 0..seg {
-                triangles.push([c, ring(i, k), ring(i, k + 1)]);
+                // Wound so that every face's normal points out (down at the
+                // bottom, up at the top), as the sides' do.
+                if bottom {
+                    triangles.push([c, ring(i, k + 1), ring(i, k)]);
+                } else {
+                    triangles.push([c, ring(i, k), ring(i, k + 1)]);
+                }
             }
         }
         Self::new(vertices, triangles)
@@ -154,12 +164,17 @@ impl Mesh {
     }
 
     /// Volume [m³] and centroid of the solid the mesh bounds (divergence
-    /// theorem over its triangles, orientation taken from the sign); `None`
-    /// for a mesh that encloses nothing.
+    /// theorem over its triangles: a closed mesh whose faces are wound
+    /// consistently; the sign of the winding does not matter); `None` for a
+    /// mesh that encloses nothing.
     pub fn volume_centroid(&self) -> Option<(f64, Vector3<f64>)> {
+        // Tetrahedra from a point near the mesh (its bounds' centre), so
+        // that where the mesh lies does not cost precision.
+        let (lo, hi) = self.bounds();
+        let o = (lo.coords + hi.coords) / 2.0;
         let (mut v6, mut c) = (0.0, Vector3::zeros());
         for t in &self.triangles {
-            let [a, b, d] = t.map(|i| self.vertices[i as usize].coords);
+            let [a, b, d] = t.map(|i| self.vertices[i as usize].coords - o);
             let vol = a.dot(&b.cross(&d));
             v6 += vol;
             c += (a + b + d) * vol;
@@ -167,7 +182,7 @@ impl Mesh {
         if v6.abs() < 1e-15 {
             return None;
         }
-        Some(((v6 / 6.0).abs(), c / (4.0 * v6)))
+        Some(((v6 / 6.0).abs(), o + c / (4.0 * v6)))
     }
 
     /// Both meshes in one.
@@ -392,6 +407,30 @@ impl Mesh {
         }
         let t = e2.dot(&q) * inv;
         (t > 1e-9).then_some(t)
+    }
+}
+
+#[cfg(test)]
+mod volume_tests {
+    use super::*;
+
+    #[test]
+    fn volumes_and_centroids_of_closed_meshes() {
+        // A revolved cylinder r 0.03, 0.12 tall, wherever it is.
+        for shift in [Vector3::zeros(), Vector3::new(0.5, -0.3, 0.2)] {
+            let m = Mesh::revolved(&[(0.0, 0.03), (0.12, 0.03)], 256).mapped(|p| p + shift);
+            let (v, c) = m.volume_centroid().unwrap();
+            let exact = std::f64::consts::PI * 0.03 * 0.03 * 0.12;
+            assert!((v - exact).abs() / exact < 1e-3, "{v} vs {exact}");
+            assert!(
+                (c - (shift + Vector3::new(0.0, 0.0, 0.06))).norm() < 1e-9,
+                "{c:?}"
+            );
+        }
+        let b = Mesh::cuboid(Point3::new(1.0, 2.0, 3.0), Vector3::new(0.1, 0.2, 0.3));
+        let (v, c) = b.volume_centroid().unwrap();
+        assert!((v - 0.2 * 0.4 * 0.6).abs() < 1e-12);
+        assert!((c - Vector3::new(1.0, 2.0, 3.0)).norm() < 1e-12);
     }
 }
 
