@@ -7,6 +7,7 @@
 //! `world_from_sensor = world_from_flange(joints) * flange_from_sensor`.
 
 mod ik;
+pub mod motion;
 mod urdf;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};

@@ -48,15 +48,16 @@ fn count(stops: &mut Vec<(String, usize)>, reason: String) {
     }
 }
 
-/// Whether the reference client finds a grasp program from `joints` whose
-/// moves all clear the table (top at z = 0 in the base frame).
+/// Whether the arm has a grasp path from `joints` whose moves all clear the
+/// table (top at z = 0 in the base frame) — the path the reference client
+/// turns into its program.
 fn arm_can_execute(robot: &RobotProfile, grasp: &crate::planner::Grasp, joints: &[f64]) -> bool {
     let Ok(q) = <[f64; 6]>::try_from(joints) else {
         return false;
     };
     let table = Some([0.0, 0.0, 1.0, 0.0]);
-    let options = crate::ur::client::Options::default();
-    crate::ur::client::grasp_program(robot, grasp, &options, &q, &table).is_ok()
+    let reach = crate::robot::motion::Reach::default();
+    crate::robot::motion::grasp_path(robot, grasp, &reach, &q, &table).is_ok()
 }
 
 /// Runs `poses` episodes per object.
