@@ -66,9 +66,9 @@ fn a_two_centimetre_block_seen_from_45_degrees_is_grasped_from_above() {
     }
 }
 
-#[test]
-fn a_graspable_can_beside_a_box_too_wide_is_grasped() {
-    // The wide box stands on the optical axis; the can 12 cm beside it.
+/// A 14 cm box (too wide for the gripper) on the optical axis, a can 17 cm
+/// beside it, seen from 40° above: the scene, the view and its cloud.
+fn box_and_can() -> (Scene, nalgebra::Isometry3<f64>, graspd::cloud::PointCloud) {
     let mut scene = Scene::tabletop_at(
         &Shape::Box {
             x: 0.14,
@@ -89,6 +89,12 @@ fn a_graspable_can_beside_a_box_too_wide_is_grasped() {
     scene.primitives.extend(can.primitives.into_iter().skip(1));
     let pose = seen_from(Point3::new(0.45, 0.03, 0.06), 0.7, 40.0);
     let cloud = camera().render(&scene, &pose);
+    (scene, pose, cloud)
+}
+
+#[test]
+fn a_graspable_can_beside_a_box_too_wide_is_grasped() {
+    let (scene, pose, cloud) = box_and_can();
     let paper = plan(&cloud, &pose, &PlannerConfig::paper());
     assert!(
         !matches!(paper.outcome, Outcome::Grasp { .. }),
@@ -117,26 +123,7 @@ fn a_graspable_can_beside_a_box_too_wide_is_grasped() {
 fn one_candidate_only_is_the_paper_target_choice() {
     let mut config = PlannerConfig::default();
     config.target.candidates = 1;
-    let mut scene = Scene::tabletop_at(
-        &Shape::Box {
-            x: 0.14,
-            y: 0.14,
-            z: 0.12,
-        },
-        [0.45, 0.0],
-        0.0,
-    );
-    let can = Scene::tabletop_at(
-        &Shape::Cylinder {
-            radius: 0.03,
-            height: 0.11,
-        },
-        [0.45, 0.17],
-        0.0,
-    );
-    scene.primitives.extend(can.primitives.into_iter().skip(1));
-    let pose = seen_from(Point3::new(0.45, 0.03, 0.06), 0.7, 40.0);
-    let cloud = camera().render(&scene, &pose);
+    let (_, pose, cloud) = box_and_can();
     let p = plan(&cloud, &pose, &config);
     if let Outcome::Grasp { grasp, .. } = &p.outcome {
         assert!(
