@@ -68,6 +68,31 @@ enum Wire {
     Http(Vec<u8>),
 }
 
+/// A gRPC status code by its canonical name (as the gRPC documentation and
+/// graspd's README write it).
+fn code_name(code: tonic::Code) -> &'static str {
+    use tonic::Code::*;
+    match code {
+        Ok => "OK",
+        Cancelled => "CANCELLED",
+        Unknown => "UNKNOWN",
+        InvalidArgument => "INVALID_ARGUMENT",
+        DeadlineExceeded => "DEADLINE_EXCEEDED",
+        NotFound => "NOT_FOUND",
+        AlreadyExists => "ALREADY_EXISTS",
+        PermissionDenied => "PERMISSION_DENIED",
+        ResourceExhausted => "RESOURCE_EXHAUSTED",
+        FailedPrecondition => "FAILED_PRECONDITION",
+        Aborted => "ABORTED",
+        OutOfRange => "OUT_OF_RANGE",
+        Unimplemented => "UNIMPLEMENTED",
+        Internal => "INTERNAL",
+        Unavailable => "UNAVAILABLE",
+        DataLoss => "DATA_LOSS",
+        Unauthenticated => "UNAUTHENTICATED",
+    }
+}
+
 /// Runs the load; blocks until done.
 pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
     if spec.robots.is_empty() {
@@ -147,7 +172,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
                 match (&bodies[k], grpc.as_mut()) {
                     (Wire::Grpc(req), Some(c)) => match c.plan((**req).clone()).await {
                         Ok(_) => Ok(()),
-                        Err(s) => Err(format!("{:?}", s.code())),
+                        Err(s) => Err(code_name(s.code()).to_string()),
                     },
                     (Wire::Http(body), _) => {
                         let body = body.clone();
@@ -267,9 +292,18 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
 
 impl LoadReport {
     pub fn text(&self) -> String {
+        let errors = if self.errors.is_empty() {
+            "no errors".to_string()
+        } else {
+            self.errors
+                .iter()
+                .map(|(code, n)| format!("{n} × {code}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         format!(
-            "{} · {} robot(s) · {} over {} · {} B/request\n{} requests, {} ok, errors {:?}, {:.1} s, {:.1} answers/s\nlatency ms: p50 {:.2}  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}\n",
-            self.mode, self.robots, self.encoding, self.transport, self.body_bytes, self.requests, self.ok, self.errors, self.duration_s, self.achieved_rate_per_s,
+            "{} · {} robot(s) · {} over {} · {} B/request\n{} requests, {} ok, {errors}, {:.1} s, {:.1} answers/s\nlatency ms: p50 {:.2}  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}\n",
+            self.mode, self.robots, self.encoding, self.transport, self.body_bytes, self.requests, self.ok, self.duration_s, self.achieved_rate_per_s,
             self.p50_ms, self.p90_ms, self.p99_ms, self.p999_ms, self.max_ms
         )
     }
