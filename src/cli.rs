@@ -460,7 +460,7 @@ pub fn describe(plan: &Plan, source: &str, world_given: bool) -> String {
     };
     s += &format!(
         "cloud: {source}\noutcome: {}\nreason: {}\n",
-        plan.outcome.name(),
+        plan.outcome.name().replace('_', " "),
         plan.reason
     );
     match &plan.outcome {
