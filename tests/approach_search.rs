@@ -133,3 +133,62 @@ fn one_candidate_only_is_the_paper_target_choice() {
         );
     }
 }
+
+#[test]
+fn a_block_walled_in_on_every_side_is_no_grasp_not_a_next_view() {
+    // A 3 cm cube in a pen of four 8 cm walls 2 cm from its faces: the
+    // clusters stay apart (tolerance 1.5 cm), but no 1.6 cm finger (with
+    // its 5 mm clearance) fits beside the cube from any frame. Another view
+    // cannot change that.
+    let mut scene = Scene::tabletop_at(
+        &Shape::Box {
+            x: 0.03,
+            y: 0.03,
+            z: 0.03,
+        },
+        [0.4, 0.0],
+        0.0,
+    );
+    let off = 0.015 + 0.02 + 0.01;
+    for (xy, (sx, sy)) in [
+        ([0.4 + off, 0.0], (0.02, 0.12)),
+        ([0.4 - off, 0.0], (0.02, 0.12)),
+        ([0.4, off], (0.12, 0.02)),
+        ([0.4, -off], (0.12, 0.02)),
+    ] {
+        let wall = Scene::tabletop_at(
+            &Shape::Box {
+                x: sx,
+                y: sy,
+                z: 0.08,
+            },
+            xy,
+            0.0,
+        );
+        scene.primitives.extend(wall.primitives.into_iter().skip(1));
+    }
+    let pose = seen_from(Point3::new(0.4, 0.0, 0.015), 0.6, 85.0);
+    let cloud = camera().render(&scene, &pose);
+    let mut config = PlannerConfig::default();
+    config.gripper.finger_thickness_m = 0.016;
+    config.target.candidates = 1;
+    let p = plan(&cloud, &pose, &config);
+    assert!(
+        matches!(p.outcome, Outcome::NoGrasp),
+        "{}: {}",
+        p.outcome.name(),
+        p.reason
+    );
+    assert!(p.reason.contains("blocked"), "{}", p.reason);
+    // Thinner fingers fit in the 2 cm gap: the same view is grasped.
+    config.gripper.finger_thickness_m = 0.008;
+    let p = plan(&cloud, &pose, &config);
+    let Outcome::Grasp { grasp, .. } = &p.outcome else {
+        panic!("{}: {}", p.outcome.name(), p.reason);
+    };
+    assert!(
+        grasp.opening_m < 0.05,
+        "the tight opening: {}",
+        grasp.opening_m
+    );
+}
