@@ -33,4 +33,4 @@ done
 [ -n "$addr" ] || { echo "graspd serve printed no address" >&2; exit 1; }
 
 PYTHONPATH="$work/gen" "$work/venv/bin/python" examples/python/graspd_client.py \
-  --addr "$addr" --expect grasp
+  --addr "http://$addr/" --expect grasp

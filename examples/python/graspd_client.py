@@ -135,7 +135,8 @@ def read_pgm16(path):
 # --- the call ---------------------------------------------------------------
 
 def describe(resp):
-    outcome = pb.Outcome.Name(resp.outcome)
+    # OUTCOME_NEXT_VIEW -> "next view", in words as graspd call prints it.
+    outcome = pb.Outcome.Name(resp.outcome).removeprefix("OUTCOME_").lower().replace("_", " ")
     print(f"{outcome}: {resp.reason}")
     print(f"  frame: {resp.frame}")
     if resp.outcome == pb.OUTCOME_GRASP:
@@ -159,9 +160,26 @@ def describe(resp):
           f"plan {t.plan_ms:.2f} ms")
 
 
+def grpc_target(addr):
+    """host:port from the forms users write: host:port or http://host:port[/].
+    graspd serves plain TCP, so https:// is refused by name."""
+    a = addr.strip()
+    if a.startswith("https://"):
+        sys.exit(f"--addr {addr}: https:// needs TLS, which graspd does not serve yet; "
+                 "use http://HOST:PORT or HOST:PORT")
+    if a.startswith("http://"):
+        a = a[len("http://"):]
+    a = a.rstrip("/")
+    host, _, port = a.rpartition(":")
+    if not host or not port.isdigit() or "/" in a:
+        sys.exit(f"--addr {addr}: expected HOST:PORT (e.g. 127.0.0.1:50051 or http://localhost:50051)")
+    return a
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--addr", default="127.0.0.1:50051", help="graspd host:port")
+    ap.add_argument("--addr", default="127.0.0.1:50051",
+                    help="graspd host:port or http://host:port")
     ap.add_argument("--robot", default="ur5", help="robot profile id (see ListRobots)")
     ap.add_argument("--depth", help="16-bit PGM depth image [mm]; default: a synthetic view")
     ap.add_argument("--k", help="fx,fy,cx,cy [px] of the depth camera (with --depth)")
@@ -172,7 +190,7 @@ def main():
                     help="exit 1 unless the answer is this outcome (for tests)")
     args = ap.parse_args()
 
-    channel = grpc.insecure_channel(args.addr, options=[
+    channel = grpc.insecure_channel(grpc_target(args.addr), options=[
         ("grpc.max_send_message_length", 64 << 20),
         ("grpc.max_receive_message_length", 64 << 20),
     ])
