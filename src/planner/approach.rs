@@ -104,17 +104,6 @@ fn with_axes(
     }
 }
 
-/// The centre of the footprint's least-area rectangle at the height of the
-/// points' centroid: the estimate of where the object's mass is centred
-/// from above (the seen points' centroid leans towards the seen faces).
-pub fn footprint_centre(points: &[Point3<f64>], up: &Vector3<f64>) -> Option<Point3<f64>> {
-    let up = up.try_normalize(1e-9)?;
-    let n = points.len() as f64;
-    let centroid = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n.max(1.0);
-    footprint_rectangle(points, &up)
-        .map(|(_, c)| Point3::from(c.coords - up * c.coords.dot(&up) + up * centroid.dot(&up)))
-}
-
 /// The least-area rectangle around the footprint of `points` on the plane
 /// ⟂ `up` (rotating calipers over its convex hull): its long side's
 /// direction, and its centre (a point on the vertical through it).
@@ -236,14 +225,16 @@ fn turned(frame: &ObjectFrame) -> ObjectFrame {
 }
 
 /// The frames to search for `points` (world frame) seen from `sensor`, the
-/// paper's `view` frame first.
+/// paper's `view` frame first; with the footprint rectangle's centre at the
+/// centroid's height when it was needed (any frame beyond the paper's, or
+/// the lever in the ranking).
 pub fn candidates(
     view: &ObjectFrame,
     points: &[Point3<f64>],
     sensor: &Point3<f64>,
     up: &Vector3<f64>,
     config: &ApproachConfig,
-) -> Vec<Candidate> {
+) -> (Vec<Candidate>, Option<Point3<f64>>) {
     let centroid = Point3::from(view.world_from_object.translation.vector);
     let spread = view.spread_m;
     let mut out: Vec<Candidate> = Vec::new();
@@ -269,12 +260,19 @@ pub fn candidates(
     // From above, the frames are centred on the footprint's rectangle (at
     // the centroid's height): the seen points' centroid leans towards the
     // faces the sensor sees, the rectangle of a box's top does not.
-    let rect = footprint_rectangle(points, &up);
-    let above = rect.as_ref().map_or(centroid, |(_, c)| {
+    let needed =
+        config.top_down || config.tilted > 0 || config.side || config.lever_weight_rad_per_m > 0.0;
+    let rect = if needed {
+        footprint_rectangle(points, &up)
+    } else {
+        None
+    };
+    let centre = rect.as_ref().map(|(_, c)| {
         Point3::from(
             c.coords - up.as_ref() * c.coords.dot(&up) + up.as_ref() * centroid.coords.dot(&up),
         )
     });
+    let above = centre.unwrap_or(centroid);
     if config.top_down {
         push(
             "top_down".into(),
@@ -341,7 +339,7 @@ pub fn candidates(
             );
         }
     }
-    out
+    (out, centre)
 }
 
 #[cfg(test)]
@@ -372,7 +370,8 @@ mod tests {
         let sensor = Point3::new(0.0, 0.3, 0.5);
         let up = Vector3::z();
         let view = object_frame(&pts, &sensor, &up).unwrap();
-        let c = candidates(&view, &pts, &sensor, &up, &ApproachConfig::default());
+        let (c, centre) = candidates(&view, &pts, &sensor, &up, &ApproachConfig::default());
+        assert!(centre.is_some());
         // view, top-down and its rectangle-aligned twin, each also turned;
         // per face the sensor sees (one or two), 2 tilted and a side.
         assert!(c.len() == 9 || c.len() == 12, "{}", c.len());
@@ -446,13 +445,14 @@ mod tests {
         let pts = block();
         let sensor = Point3::new(0.0, 0.3, 0.5);
         let view = object_frame(&pts, &sensor, &Vector3::z()).unwrap();
-        let c = candidates(
+        let (c, centre) = candidates(
             &view,
             &pts,
             &sensor,
             &Vector3::z(),
             &ApproachConfig::paper(),
         );
+        assert!(centre.is_none(), "the paper needs no footprint rectangle");
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].name, "view");
     }

@@ -429,7 +429,12 @@ impl ApproachConfig {
             occlusion_check: false,
             unseen_opening: 0.0,
             open_wide: false,
-            ..Self::default()
+            // One frame, ranked as the paper ranks: δ (and the centre tie-break).
+            z_diff_weight_rad: 0.0,
+            unseen_weight_rad: 0.0,
+            tilt_weight_rad: 0.0,
+            level_weight_rad: 0.0,
+            lever_weight_rad_per_m: 0.0,
         }
     }
 }

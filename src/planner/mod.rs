@@ -314,7 +314,8 @@ fn search_target(
 ) -> Option<TargetSearch> {
     let t = Instant::now();
     let view = object_frame::object_frame(target, sensor_world, up)?;
-    let candidates = approach::candidates(&view, target, sensor_world, up, &config.approach);
+    let (candidates, footprint_centre) =
+        approach::candidates(&view, target, sensor_world, up, &config.approach);
     let info = object_info(&view, target, segmentation, table, rank);
     // Only scene points the hand could reach from any frame matter.
     let centroid = Point3::from(view.world_from_object.translation.vector);
@@ -332,7 +333,7 @@ fn search_target(
         .collect();
     d.object_frame_ms += ms(t);
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
-    let mass_centre = approach::footprint_centre(target, up).unwrap_or(centroid);
+    let mass_centre = footprint_centre.unwrap_or(centroid);
     let shadow = config
         .approach
         .occlusion_check
