@@ -25,7 +25,8 @@ use nalgebra::{Isometry3, Matrix2, Matrix3, Point3, Rotation3, Translation3, Uni
 use nalgebra::{SymmetricEigen, Unit, Vector2, Vector3};
 
 use super::config::ApproachConfig;
-use super::object_frame::ObjectFrame;
+use super::geom::any_orthogonal;
+use super::object_frame::{sign_rule, ObjectFrame};
 
 /// One approach frame to search.
 #[derive(Debug, Clone)]
@@ -36,16 +37,6 @@ pub struct Candidate {
     pub frame: ObjectFrame,
     /// The paper's own frame (no reach band: the paper's contour).
     pub is_view: bool,
-}
-
-/// A unit vector orthogonal to unit `z`.
-fn any_orthogonal(z: &Vector3<f64>) -> Vector3<f64> {
-    let helper = if z.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    z.cross(&helper).normalize()
 }
 
 /// The frame with approach −`z` whose Y is the principal axis of `points`
@@ -73,16 +64,7 @@ fn frame_along(
         1
     };
     let a = eig.eigenvectors.column(k);
-    let mut y = (e1 * a[0] + e2 * a[1]).normalize();
-    let d = y.dot(up);
-    let flip = if d.abs() > 1e-6 {
-        d < 0.0
-    } else {
-        y.iter().copied().find(|c| c.abs() > 1e-6).unwrap_or(1.0) < 0.0
-    };
-    if flip {
-        y = -y;
-    }
+    let y = sign_rule((e1 * a[0] + e2 * a[1]).normalize(), up);
     with_axes(centroid, y.cross(&z), y, z, spread_m)
 }
 
@@ -194,11 +176,8 @@ fn footprint_rectangle(
         }
     }
     let (_, l, c) = best?;
-    let mut y = e1 * l.x + e2 * l.y;
-    if y.iter().copied().find(|c| c.abs() > 1e-6).unwrap_or(1.0) < 0.0 {
-        y = -y;
-    }
-    Some((y.normalize(), Point3::from(e1 * c.x + e2 * c.y)))
+    let y = sign_rule((e1 * l.x + e2 * l.y).normalize(), up);
+    Some((y, Point3::from(e1 * c.x + e2 * c.y)))
 }
 
 /// The frame with approach −`z` that closes level (X ⟂ up): Y is the

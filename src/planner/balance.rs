@@ -273,12 +273,7 @@ impl Shadow {
             return None;
         }
         let c = to / dist;
-        let helper = if c.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let a = c.cross(&helper).normalize();
+        let a = super::geom::any_orthogonal(&c);
         let b = c.cross(&a);
         let mut s = Self {
             sensor: *sensor,

@@ -39,6 +39,16 @@ impl SplitMix64 {
     }
 }
 
+/// A unit vector orthogonal to unit `z` (deterministic).
+pub fn any_orthogonal(z: &Vector3<f64>) -> Vector3<f64> {
+    let helper = if z.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    z.cross(&helper).normalize()
+}
+
 /// Mean and principal axes of a point set.
 #[derive(Debug, Clone)]
 pub struct Principal {

@@ -44,7 +44,7 @@ impl ObjectFrame {
 
 /// Signs `v` so that it points along `up`; when `v ⟂ up`, so that its first
 /// non-negligible component is positive. Deterministic for any input.
-fn sign_rule(v: Vector3<f64>, up: &Vector3<f64>) -> Vector3<f64> {
+pub(crate) fn sign_rule(v: Vector3<f64>, up: &Vector3<f64>) -> Vector3<f64> {
     let d = v.dot(up);
     if d.abs() > 1e-6 {
         return if d > 0.0 { v } else { -v };
