@@ -40,7 +40,7 @@ pub struct ObjectRow {
 }
 
 /// Counts a stop reason by its kind (the text before any figures).
-fn count(stops: &mut Vec<(String, usize)>, reason: String) {
+pub(super) fn count(stops: &mut Vec<(String, usize)>, reason: String) {
     let kind = reason.split(':').next().unwrap_or(&reason).to_string();
     match stops.iter_mut().find(|(k, _)| *k == kind) {
         Some((_, n)) => *n += 1,

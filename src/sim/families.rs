@@ -14,6 +14,7 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Matrix2, Point3, SymmetricEigen, UnitQuaternion, Vector2, Vector3};
 use serde::Serialize;
 
+use super::bench::count;
 use super::judge::{judge, Failure};
 use super::mesh::Mesh;
 use super::{look_at, Camera, Noise, Scene, Shape};
@@ -50,13 +51,6 @@ pub struct FamilyRow {
     pub failures: Vec<(String, usize)>,
     /// Mean planner time per view [ms].
     pub plan_ms_mean: f64,
-}
-
-fn count(v: &mut Vec<(String, usize)>, what: String) {
-    match v.iter_mut().find(|(k, _)| *k == what) {
-        Some((_, n)) => *n += 1,
-        None => v.push((what, 1)),
-    }
 }
 
 /// A closed mesh from a function giving the radius along each unit direction
@@ -409,17 +403,6 @@ pub fn run(
             };
             let mut pose = camera_pose(&target, distance, elevation, azimuth);
             let first = camera.render(&scene, &pose);
-            if std::env::var("GRASPD_BENCH_DUMP").is_ok_and(|v| v == format!("{family}{k}")) {
-                let iso = isolate::isolate(&first, config);
-                if let Ok(iso) = iso {
-                    let w = pose * first.cloud_from_sensor.inverse();
-                    for p in &iso.object {
-                        let q = w * p;
-                        eprintln!("obj {:.4} {:.4} {:.4}", q.x, q.y, q.z);
-                    }
-                    eprintln!("margin {}", iso.table_margin_m);
-                }
-            }
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 if judge(&scene, &g, &config.gripper).holds_at(0.5) {
                     row.baseline_held += 1;

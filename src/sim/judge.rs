@@ -129,14 +129,10 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
             leading.push(tcp + x * (grid(i) * half_open) + y * v - z * hd);
         }
     }
-    for (li, p) in leading.iter().enumerate() {
+    for p in &leading {
         let start = p - z * back;
         if let Some(hit) = scene.cast_hit(&start, &z) {
             if hit.t < back {
-                if std::env::var_os("GRASPD_JUDGE_DEBUG").is_some() {
-                    eprintln!("judge: leading point {li} ({}) hits {} at {:.3} of {back} (point {:?}); tcp {:?} x {:?} z {:?}",
-                        ["finger-", "finger+", "palm"][li % 3], if hit.table {"table"} else {"object"}, hit.t, hit.point, tcp, x, z);
-                }
                 return failed(if hit.table {
                     Failure::Table
                 } else {
@@ -219,13 +215,6 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     if let Some((volume, com)) = scene.mass_properties_at(&mid, 0.01) {
         let weight = DENSITY_KG_M3 * volume * 9.81;
         let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
-        if std::env::var_os("GRASPD_JUDGE_DEBUG").is_some() {
-            eprintln!(
-                "judge: cone μ {min_mu:.3}, weight {weight:.2} N (μ {:.3}), torque {torque:.3} N·m (μ {:.3}), com {com:?} mid {mid:?}",
-                weight / (2.0 * GRIP_FORCE_N),
-                torque / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M)
-            );
-        }
         min_mu = min_mu
             .max(weight / (2.0 * GRIP_FORCE_N))
             .max(torque / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M));
