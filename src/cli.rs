@@ -262,44 +262,17 @@ pub fn main() -> ExitCode {
             max_views,
             noise,
             lying,
-            families: Some(families),
+            families,
             config,
             json,
-        } => {
-            let _ = (objects, max_views, noise, lying);
-            run_families(families, poses, seed, config.as_deref(), json)
-        }
-        Command::SimBench {
-            objects,
-            poses,
-            seed,
-            max_views,
-            noise,
-            lying,
-            json,
-            ..
-        } => {
-            let objects =
-                objects.unwrap_or_else(|| Shape::BUILTIN.iter().map(|s| s.to_string()).collect());
-            crate::sim::bench::run(&objects, poses, seed, max_views, noise, lying).and_then(
-                |rows| {
-                    if json {
-                        println!(
-                            "{}",
-                            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-                        );
-                    } else {
-                        print!("{}", crate::sim::bench::table(&rows, max_views));
-                        for r in &rows {
-                            for (why, n) in &r.stops {
-                                println!("{}: {n} × {why}", r.object);
-                            }
-                        }
-                    }
-                    Ok(())
-                },
-            )
-        }
+        } => match (families, config) {
+            (Some(families), config) => run_families(families, poses, seed, config.as_deref(), json),
+            (None, Some(_)) => Err(
+                "--config: applies with --families; the arm benchmark plans with the UR5 profile's own configuration"
+                    .into(),
+            ),
+            (None, None) => run_arm_bench(objects, poses, seed, max_views, noise, lying, json),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -308,6 +281,33 @@ pub fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn run_arm_bench(
+    objects: Option<Vec<String>>,
+    poses: usize,
+    seed: u64,
+    max_views: usize,
+    noise: bool,
+    lying: bool,
+    json: bool,
+) -> Result<(), String> {
+    let objects = objects.unwrap_or_else(|| Shape::BUILTIN.iter().map(|s| s.to_string()).collect());
+    let rows = crate::sim::bench::run(&objects, poses, seed, max_views, noise, lying)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+        );
+    } else {
+        print!("{}", crate::sim::bench::table(&rows, max_views));
+        for r in &rows {
+            for (why, n) in &r.stops {
+                println!("{}: {n} × {why}", r.object);
+            }
+        }
+    }
+    Ok(())
 }
 
 fn run_families(
