@@ -340,27 +340,19 @@ pub fn evaluate(
     config: &PlannerConfig,
 ) -> Evaluated {
     let g = &config.gripper;
+    let rejected = |window, xoz, verdict| Evaluated {
+        window,
+        xoz,
+        hand: None,
+        verdict,
+    };
     if window.delta_rad > config.search.max_delta_rad {
-        let verdict = Verdict::NotParallel {
-            delta_rad: window.delta_rad,
-        };
-        return Evaluated {
-            window,
-            xoz: None,
-            hand: None,
-            verdict,
-        };
+        let delta_rad = window.delta_rad;
+        return rejected(window, None, Verdict::NotParallel { delta_rad });
     }
     if window.slant_rad > config.search.max_slant_rad {
-        let verdict = Verdict::Slanted {
-            slant_rad: window.slant_rad,
-        };
-        return Evaluated {
-            window,
-            xoz: None,
-            hand: None,
-            verdict,
-        };
+        let slant_rad = window.slant_rad;
+        return rejected(window, None, Verdict::Slanted { slant_rad });
     }
     let Some(x) = xoz(
         &window,
@@ -369,23 +361,11 @@ pub fn evaluate(
         config.search.boundary_band_m,
         config.search.xoz_common_band,
     ) else {
-        return Evaluated {
-            window,
-            xoz: None,
-            hand: None,
-            verdict: Verdict::NoBoundary,
-        };
+        return rejected(window, None, Verdict::NoBoundary);
     };
     if x.z_diff_m >= config.search.z_diff_max_m {
-        let verdict = Verdict::XozFailed {
-            z_diff_m: x.z_diff_m,
-        };
-        return Evaluated {
-            window,
-            xoz: Some(x),
-            hand: None,
-            verdict,
-        };
+        let z_diff_m = x.z_diff_m;
+        return rejected(window, Some(x), Verdict::XozFailed { z_diff_m });
     }
     // Seen at a slant, a round side's true extreme lies beyond the seen one
     // on the side away from the sensor: open wider by the width times the
@@ -396,8 +376,7 @@ pub fn evaluate(
     } else {
         0.0
     };
-    let needed = window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m;
-    let tight = needed.min(g.max_opening_m);
+    let tight = (window.width_max_m * (1.0 + unseen) + 2.0 * g.clearance_m).min(g.max_opening_m);
     // Fully open first, where nothing else is in the way: sides seen at a
     // grazing angle (a can from above) are wider than their points show.
     let wide = config.approach.open_wide && g.max_opening_m > tight + 1e-6;
