@@ -482,14 +482,7 @@ fn foot_hidden(
     origin: &Point3<f64>,
     cfg: &IsolateConfig,
 ) -> bool {
-    let n = cluster.len() as f64;
-    let c = Point3::from(
-        cluster
-            .iter()
-            .map(|&i| voxels[i].0.coords)
-            .sum::<Vector3<f64>>()
-            / n,
-    );
+    let c = cluster_centroid(cluster, voxels);
     let foot = c - plane.normal.as_ref() * plane.distance(&c);
     let ray = foot - origin;
     let len = ray.norm();
@@ -511,15 +504,19 @@ fn within_reach(
     origin: &Point3<f64>,
     cfg: &IsolateConfig,
 ) -> bool {
-    let n = cluster.len() as f64;
-    let centroid = Point3::from(
+    (cluster_centroid(cluster, voxels) - origin).norm() <= cfg.max_object_distance_m
+}
+
+/// The mean of a cluster's voxel centroids.
+fn cluster_centroid(cluster: &[usize], voxels: &[(Point3<f64>, u64)]) -> Point3<f64> {
+    let n = cluster.len().max(1) as f64;
+    Point3::from(
         cluster
             .iter()
             .map(|&i| voxels[i].0.coords)
             .sum::<Vector3<f64>>()
             / n,
-    );
-    (centroid - origin).norm() <= cfg.max_object_distance_m
+    )
 }
 
 fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &IsolateConfig) -> bool {
@@ -540,16 +537,13 @@ fn select<'a>(
     config: &PlannerConfig,
 ) -> Vec<&'a Vec<usize>> {
     let score = |c: &Vec<usize>| -> f64 {
-        let n = c.len() as f64;
-        let centroid =
-            Point3::from(c.iter().map(|&i| voxels[i].0.coords).sum::<Vector3<f64>>() / n);
-        let d = centroid - origin;
+        let d = cluster_centroid(c, voxels) - origin;
         match config.target.select {
             // Distance to the optical axis as a line, so a viewpoint whose
             // rotation flips the axis (PCL's `0 1 0 0`) picks the same object.
             TargetSelect::NearestOpticalAxis => (d - axis.as_ref() * d.dot(axis)).norm(),
             TargetSelect::NearestSensor => d.norm(),
-            TargetSelect::Largest => -n,
+            TargetSelect::Largest => -(c.len() as f64),
         }
     };
     let mut scored: Vec<(f64, &'a Vec<usize>)> =
