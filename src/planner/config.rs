@@ -406,16 +406,6 @@ impl Default for ApproachConfig {
 }
 
 impl ApproachConfig {
-    /// How many frames are searched, about (tilted and side frames count
-    /// once, though each face the sensor sees gets its own).
-    pub fn frames_searched(&self) -> usize {
-        let per = if self.both_axes { 2 } else { 1 };
-        usize::from(self.view) * per
-            + usize::from(self.top_down) * 2 * per
-            + self.tilted as usize
-            + usize::from(self.side)
-    }
-
     /// The paper: the view frame only.
     pub fn paper() -> Self {
         Self {

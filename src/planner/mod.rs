@@ -340,6 +340,13 @@ fn search_target(
         .then(|| balance::Shadow::new(target, sensor_world, config.isolate.voxel_size_m))
         .flatten();
     let wanted = 1 + config.search.max_alternatives as usize;
+    // With one frame (the paper's) every answer comes from it; with more,
+    // a frame's best few windows are enough to rank across frames.
+    let per_frame = if candidates.len() > 1 {
+        PER_FRAME_WINDOWS
+    } else {
+        wanted
+    };
     let mut frames = Vec::with_capacity(candidates.len());
     let mut ranked = Vec::new();
     for candidate in candidates {
@@ -351,11 +358,12 @@ fn search_target(
             table,
             shadow.as_ref(),
             along,
+            per_frame,
             config,
             d,
         );
         let fr = &f.candidate.frame;
-        let unseen = fr.x().dot(&to_sensor).abs() + (-fr.z().dot(&to_sensor)).max(0.0);
+        let unseen = along.abs() + (-fr.z().dot(&to_sensor)).max(0.0);
         let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);
         let slope = fr.x().dot(up).abs();
         let a = &config.approach;
@@ -401,6 +409,7 @@ fn search_frame(
     table: Option<&geom::Plane>,
     shadow: Option<&balance::Shadow>,
     closing_along_view: f64,
+    wanted: usize,
     config: &PlannerConfig,
     d: &mut Diagnostics,
 ) -> FrameSearch {
@@ -458,13 +467,6 @@ fn search_frame(
         table,
         points: &scene_points,
     };
-    // With one frame (the paper's) every answer comes from it; with more,
-    // a frame's best few windows are enough to rank across frames.
-    let wanted = if config.approach.frames_searched() > 1 {
-        PER_FRAME_WINDOWS
-    } else {
-        1 + config.search.max_alternatives as usize
-    };
     let mut accepted = 0;
     for w in balance::windows(&contour, &zone, config) {
         let e = balance::evaluate(w, &contour, &object, &obstacles, config);
@@ -513,10 +515,7 @@ fn grasp_answer(
         .iter()
         .map(|&(f, k, score)| {
             let fr = &s.frames[f];
-            let mut g = to_grasp(&fr.evaluated[k], &fr.candidate.frame, config);
-            g.score = score;
-            g.approach = fr.candidate.name.clone();
-            g
+            to_grasp(&fr.evaluated[k], &fr.candidate, score, config)
         })
         .collect();
     let (bf, bk, _) = s.ranked[0];
@@ -772,7 +771,14 @@ fn hand_in_object() -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
 }
 
-fn to_grasp(e: &Evaluated, frame: &ObjectFrame, config: &PlannerConfig) -> Grasp {
+/// The window `e` of `candidate`'s frame as a grasp in the world, ranked `score`.
+fn to_grasp(
+    e: &Evaluated,
+    candidate: &approach::Candidate,
+    score: f64,
+    config: &PlannerConfig,
+) -> Grasp {
+    let frame = &candidate.frame;
     let hand = e.hand.expect("accepted windows have a hand");
     let xoz = e.xoz.expect("accepted windows have XOZ figures");
     let tcp = frame.world_from_object * Point3::from(hand.tcp);
@@ -789,12 +795,12 @@ fn to_grasp(e: &Evaluated, frame: &ObjectFrame, config: &PlannerConfig) -> Grasp
         object_width_m: e.window.width_max_m,
         delta_rad: e.window.delta_rad,
         z_diff_m: xoz.z_diff_m,
-        score: e.window.score,
+        score,
         pre_grasp: Pose {
             position: [pre.x, pre.y, pre.z],
             orientation,
         },
-        approach: "view".into(),
+        approach: candidate.name.clone(),
         window_y_m: [
             e.window.y_center_m - (e.window.rows.len() - 1) as f64 * step / 2.0,
             e.window.y_center_m + (e.window.rows.len() - 1) as f64 * step / 2.0,
