@@ -121,9 +121,16 @@ pub struct Xoz {
     pub z_diff_m: f64,
     /// Largest z of any object point in the window: its front [m].
     pub z_front_m: f64,
+    /// Where the sides are widest: per side, the mean z of the points within
+    /// [`CONTACT_BAND_M`] of the row's extreme, the shallower side's [m]. The
+    /// pads touch a curved side there.
+    pub z_contact_m: f64,
     pub left_points: usize,
     pub right_points: usize,
 }
+
+/// How near a row's extreme a point counts as where the pad touches [m].
+pub const CONTACT_BAND_M: f64 = 0.003;
 
 /// Stage G: boundary depths of `window` from object-frame `points`. With
 /// `common_band`, each side's mean is taken over the depths both sides were
@@ -136,6 +143,7 @@ pub fn xoz(
     common_band: bool,
 ) -> Option<Xoz> {
     let (mut left, mut right) = (Vec::new(), Vec::new());
+    let (mut touch_left, mut touch_right) = ((0.0, 0usize), (0.0, 0usize));
     let mut z_front = f64::NEG_INFINITY;
     for p in points {
         let Some(n) = contour.row_index(p.y) else {
@@ -151,6 +159,12 @@ pub fn xoz(
         }
         if p.x >= row.right - band {
             right.push(p.z);
+        }
+        if p.x <= row.left + CONTACT_BAND_M {
+            touch_left = (touch_left.0 + p.z, touch_left.1 + 1);
+        }
+        if p.x >= row.right - CONTACT_BAND_M {
+            touch_right = (touch_right.0 + p.z, touch_right.1 + 1);
         }
     }
     if left.is_empty() || right.is_empty() {
@@ -180,11 +194,14 @@ pub fn xoz(
         .then(|| mean_within(&left, lo, hi).zip(mean_within(&right, lo, hi)))
         .flatten();
     let (z1, z2) = common.unwrap_or_else(|| (mean(&left), mean(&right)));
+    let touch = |(s, n): (f64, usize), fallback: f64| if n > 0 { s / n as f64 } else { fallback };
+    let z_contact = touch(touch_left, z1).max(touch(touch_right, z2));
     Some(Xoz {
         z1_m: z1,
         z2_m: z2,
         z_diff_m: (z1 - z2).abs(),
         z_front_m: z_front,
+        z_contact_m: z_contact,
         left_points: n1,
         right_points: n2,
     })
@@ -454,9 +471,16 @@ fn place(
         opening_m,
     };
     let tip = tcp_z - g.finger_depth_m / 2.0;
-    if tip > silhouette {
+    // The pads must reach past where the sides are widest, or a round side
+    // meets only the fingertips' edge, at a slant.
+    let reach = if config.approach.reach_contact {
+        silhouette.min(x.z_contact_m - CONTACT_REACH_M)
+    } else {
+        silhouette
+    };
+    if tip > reach {
         let verdict = Verdict::FingersTooShort {
-            needed_m: palm - silhouette,
+            needed_m: palm - reach,
         };
         return (hand, verdict);
     }
@@ -469,6 +493,9 @@ fn place(
     let verdict = check_hand(&hand, obstacles, config);
     (hand, verdict)
 }
+
+/// How far past the sides' widest depth the fingertips must reach [m].
+const CONTACT_REACH_M: f64 = 0.005;
 
 /// Axis-aligned box in the object frame.
 #[derive(Debug, Clone, Copy)]
@@ -637,5 +664,52 @@ mod tests {
         // A window in the flare has a clearly larger δ.
         let worst = w.iter().map(|w| w.delta_rad).fold(0.0, f64::max);
         assert!(worst > 0.3, "{worst}");
+    }
+
+    /// The front half of an upright cylinder (r = 0.04 m, axis at z = 0,
+    /// Y along it) with a knob in front reaching z = 0.045 m, like a mug's
+    /// handle turned to the sensor.
+    fn cylinder_behind_a_knob() -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for i in 0..=100 {
+            let y = -0.05 + i as f64 * 0.001;
+            for k in 0..=90 {
+                let phi = (-90.0 + 2.0 * k as f64).to_radians();
+                pts.push(Point3::new(0.04 * phi.sin(), y, 0.04 * phi.cos()));
+            }
+            for k in 0..=5 {
+                pts.push(Point3::new(0.0, y, 0.04 + 0.001 * k as f64));
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn fingertips_must_reach_where_a_round_side_is_widest() {
+        let pts = cylinder_behind_a_knob();
+        let c = contour(&pts, 0.005).unwrap();
+        let iso = Isometry3::identity();
+        let obstacles = Obstacles {
+            shadow: None,
+            closing_along_view: 0.0,
+            world_from_object: &iso,
+            table: None,
+            points: &[],
+        };
+        let verdict = |cfg: &PlannerConfig| {
+            let z = graspable_zone(&c, 0.005, 0.09);
+            let w = windows(&c, &z, cfg).remove(0);
+            evaluate(w, &c, &pts, &obstacles, cfg).verdict
+        };
+        // The tips (0.01 m) pass the boundary band's mean depth, but the
+        // widest line is at z = 0: they would meet the side at a slant.
+        let mut cfg = PlannerConfig::default();
+        assert!(
+            matches!(verdict(&cfg), Verdict::FingersTooShort { .. }),
+            "{:?}",
+            verdict(&cfg)
+        );
+        cfg.approach.reach_contact = false;
+        assert_eq!(verdict(&cfg), Verdict::Accepted);
     }
 }

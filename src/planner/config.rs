@@ -364,6 +364,13 @@ pub struct ApproachConfig {
     /// sides seen at a grazing angle — a can from above — are wider than
     /// their points show. The paper opens to the seen width.
     pub open_wide: bool,
+    /// The fingertips must reach 5 mm past the depth where the sides are
+    /// widest (the points within 3 mm of each row's extreme), not only the
+    /// boundary band's mean depth: a round side's widest line lies deeper
+    /// than that mean, and where something in front stops the palm early (a
+    /// mug's handle) the tips' edge meets the side at a slant. The paper
+    /// compares the tips with the mean.
+    pub reach_contact: bool,
     /// Ranking across frames: score per unit of |Z1 − Z2| / Z_max [rad].
     pub z_diff_weight_rad: f64,
     /// Ranking: score per unit of how far a contact side or the approach
@@ -396,6 +403,7 @@ impl Default for ApproachConfig {
             occlusion_check: true,
             unseen_opening: 1.0,
             open_wide: true,
+            reach_contact: true,
             z_diff_weight_rad: 0.05,
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
@@ -419,6 +427,7 @@ impl ApproachConfig {
             occlusion_check: false,
             unseen_opening: 0.0,
             open_wide: false,
+            reach_contact: false,
             // One frame, ranked as the paper ranks: δ (and the centre tie-break).
             z_diff_weight_rad: 0.0,
             unseen_weight_rad: 0.0,

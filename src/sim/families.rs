@@ -427,7 +427,7 @@ pub fn run(
                             let why = j.failure.map_or("needs μ > 0.5", failure_name);
                             if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
                                 eprintln!(
-                                    "{family} #{k} {label}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why}; object extent {:?}; {}",
+                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why}; object extent {:?}; {}",
                                     yaw.to_degrees(),
                                     elevation.to_degrees(),
                                     azimuth.to_degrees(),
