@@ -86,6 +86,9 @@ enum Command {
     /// The reference UR5 client: joints over RTDE (or the simulator, or files),
     /// capture, Plan, next views by IK, the grasp as URScript (printed unless --execute).
     Ur5(crate::ur::command::Ur5Args),
+    /// The simulated UR controller on its own (RTDE, secondary interface,
+    /// dashboard) on the ports you choose, for other tools to try against.
+    UrSim(crate::ur::command::UrSimArgs),
     /// Send one cloud to a running graspd and print the answer.
     Call(CallArgs),
     /// Objects × random standing poses through the closed loop (UR5, wrist camera,
@@ -221,6 +224,10 @@ pub fn main() -> ExitCode {
         } => run_serve(config.as_deref(), listen, workers),
         Command::Call(args) => run_call(args),
         Command::Ur5(args) => crate::ur::command::run(args),
+        Command::UrSim(args) => crate::ur::command::run_sim(args, || {
+            runtime()?.block_on(terminate());
+            Ok(())
+        }),
         Command::Load {
             addr,
             robots,

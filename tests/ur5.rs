@@ -90,10 +90,10 @@ fn rtde_handshake_and_a_sample_byte_for_byte() {
     after_start.extend_from_slice(&[0x00, 3 + 1 + 2 + 1 + 3 + 1, b'M', 2, b'h', b'i', 3]);
     after_start.extend_from_slice(b"URC");
     after_start.push(1);
-    after_start.extend(data_package(12.5, q, 2));
+    after_start.extend(data_package(12.5, q, 1));
     s.push((vec![0x00, 0x03, b'S'], after_start));
     // A package already in flight when the pause arrives, then the reply.
-    let mut after_pause = data_package(12.508, [9.0; 6], 2);
+    let mut after_pause = data_package(12.508, [9.0; 6], 1);
     after_pause.extend_from_slice(&[0x00, 0x04, b'P', 0x01]);
     s.push((vec![0x00, 0x03, b'P'], after_pause));
     let (addr, h) = endpoint(s);
@@ -105,7 +105,10 @@ fn rtde_handshake_and_a_sample_byte_for_byte() {
         "the sample read is the first after start"
     );
     assert_eq!(sample.timestamp_s, 12.5);
-    assert_eq!(sample.runtime_state, 2);
+    assert_eq!(
+        sample.runtime_state,
+        graspd::ur::rtde::runtime_state::STOPPED
+    );
     assert_eq!(c.messages.len(), 1);
     assert_eq!(
         (
@@ -226,7 +229,10 @@ fn the_whole_loop_grasps_a_bottle_through_a_real_server() {
         close(&state.q, &moves[2], 1e-9),
         "the arm ended at the lift"
     );
-    assert_eq!(state.runtime_state, 2);
+    assert_eq!(
+        state.runtime_state,
+        graspd::ur::rtde::runtime_state::STOPPED
+    );
     assert!(
         other.contains(&"set_tool_digital_out(0, True)".to_string()),
         "{other:?}"

@@ -84,7 +84,7 @@ pub enum Moved {
     DryRun,
 }
 
-fn fmt_q(q: &[f64]) -> String {
+pub fn fmt_q(q: &[f64]) -> String {
     let parts: Vec<String> = q.iter().map(|v| format!("{v:+.3}")).collect();
     format!("[{}]", parts.join(", "))
 }
@@ -166,7 +166,7 @@ impl Arm {
                 let mut not_started = false;
                 let s = rtde
                     .stream_until(|s| {
-                        const PLAYING: u32 = 3;
+                        use rtde::runtime_state::PLAYING;
                         played |= s.runtime_state == PLAYING;
                         let still = s.actual_qd.iter().all(|v| v.abs() < 1e-3);
                         let there = s

@@ -313,3 +313,70 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// `graspd ur-sim`: the simulated controller on its own.
+#[derive(Debug, clap::Args)]
+pub struct UrSimArgs {
+    /// Address to listen on (any of 127.0.0.0/8 keeps it on this machine).
+    #[arg(long, default_value = "127.0.0.1")]
+    host: std::net::IpAddr,
+    #[arg(long, default_value_t = rtde::PORT)]
+    rtde_port: u16,
+    #[arg(long, default_value_t = super::script::SECONDARY_PORT)]
+    secondary_port: u16,
+    #[arg(long, default_value_t = super::controller::DASHBOARD_PORT)]
+    dashboard_port: u16,
+    /// The arm's joints at start [rad], base to wrist 3.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    joints: Option<Vec<f64>>,
+    /// Print every RTDE package in and out to stderr.
+    #[arg(long)]
+    trace: bool,
+}
+
+/// Runs the simulated controller until `wait` returns (a signal), printing
+/// where it listens and, at the end, the programs it ran.
+pub fn run_sim(a: UrSimArgs, wait: impl FnOnce() -> Result<(), String>) -> Result<(), String> {
+    let q0: [f64; 6] = match a.joints {
+        None => crate::sim::episode::UR5_HOME,
+        Some(q) => q.as_slice().try_into().map_err(|_| {
+            format!(
+                "--joints: {} values, the UR5 has 6 (base to wrist 3)",
+                q.len()
+            )
+        })?,
+    };
+    if let Some((k, v)) = q0.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(format!(
+            "--joints: value {} is {v}, not a finite angle",
+            k + 1
+        ));
+    }
+    let ports = super::controller::Ports {
+        host: a.host,
+        rtde: a.rtde_port,
+        secondary: a.secondary_port,
+        dashboard: a.dashboard_port,
+    };
+    let c = super::controller::SimController::start_on(q0, ports, a.trace)
+        .map_err(|e| format!("ur-sim: {e}"))?;
+    println!("simulated UR5 controller (URControl 5.11.0, RTDE protocol 2)");
+    println!("  RTDE       {}", c.rtde_addr);
+    println!("  secondary  {}", c.secondary_addr);
+    println!("  dashboard  {}", c.dashboard_addr);
+    println!("  joints     {}", client::fmt_q(&q0));
+    println!("Ctrl-C or SIGTERM stops it.");
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    wait()?;
+    let s = c.state();
+    println!(
+        "stopped: {} program(s) run, joints {}",
+        s.programs.len(),
+        client::fmt_q(&s.q)
+    );
+    for e in &s.errors {
+        println!("  error: {e}");
+    }
+    Ok(())
+}

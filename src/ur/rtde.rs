@@ -10,9 +10,10 @@
 //! | `V` 86 | request protocol version | `uint16` version | `uint8` accepted |
 //! | `v` 118 | get URControl version | — | `uint32` major, minor, bugfix, build |
 //! | `O` 79 | setup outputs | `double` frequency [Hz], names joined by `,` | `uint8` recipe id, types joined by `,` (`NOT_FOUND` for an unknown name) |
+//! | `I` 73 | setup inputs | names joined by `,` | `uint8` recipe id, types joined by `,` |
 //! | `S` 83 | start | — | `uint8` accepted |
 //! | `P` 80 | pause | — | `uint8` accepted |
-//! | `U` 85 | data package | — | `uint8` recipe id, the values in recipe order |
+//! | `U` 85 | data package | `uint8` input recipe id, the values | `uint8` output recipe id, the values in recipe order |
 //! | `M` 77 | text message | — | `uint8` length, message, `uint8` length, source, `uint8` warning level |
 
 use std::io::{Read, Write};
@@ -23,6 +24,16 @@ use std::time::Duration;
 pub const PROTOCOL_VERSION: u16 = 2;
 /// The controller's RTDE port.
 pub const PORT: u16 = 30004;
+
+/// `runtime_state`, the program's state, as UR's RTDE guide numbers it.
+pub mod runtime_state {
+    pub const STOPPING: u32 = 0;
+    pub const STOPPED: u32 = 1;
+    pub const PLAYING: u32 = 2;
+    pub const PAUSING: u32 = 3;
+    pub const PAUSED: u32 = 4;
+    pub const RESUMING: u32 = 5;
+}
 
 /// Package types.
 pub mod kind {
@@ -325,7 +336,8 @@ pub struct State {
     pub actual_q: [f64; 6],
     /// Joint velocities [rad/s].
     pub actual_qd: [f64; 6],
-    /// 1 stopping, 2 stopped, 3 playing, 4 pausing, 5 paused, 6 resuming.
+    /// The program's state: [`runtime_state`] (0 stopping, 1 stopped,
+    /// 2 playing, 3 pausing, 4 paused, 5 resuming).
     pub runtime_state: u32,
 }
 
