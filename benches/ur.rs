@@ -76,10 +76,12 @@ fn grasp_ik_three_targets(bencher: Bencher) {
     bencher.bench_local(|| grasp_motion(&robot, black_box(&grasp), &options, &q).unwrap());
 }
 
-/// The table check of a grasp program (three moves, 25 samples each, every
-/// link origin past the shoulder and the TCP).
+/// The arm check of a grasp program (three moves: pre-grasp movej, approach
+/// and lift movel with IK along the line; link and gripper volumes against
+/// the table plane and a seen cloud of 2000 points beside the path).
 #[divan::bench]
-fn table_check_grasp_program(bencher: Bencher) {
+fn arm_check_grasp_program(bencher: Bencher) {
+    use graspd::robot::collide::{ArmModel, Obstacles};
     use graspd::ur::script::Step;
     let (robot, q, grasp) = bottle_grasp();
     let m = grasp_motion(&robot, &grasp, &Options::default(), &q).unwrap();
@@ -88,9 +90,26 @@ fn table_check_grasp_program(bencher: Bencher) {
         Step::MoveL(m.grasp),
         Step::MoveL(m.lift),
     ];
-    let table = [0.0, 0.0, 1.0, -0.5];
+    let arm = ArmModel::new(robot.chain.as_ref().unwrap()).unwrap();
+    // Points on a wall 0.3 m beside the grasp, 20 cm × 50 cm at 1 cm.
+    let p = grasp.position;
+    let wall = (0..20).flat_map(|i| {
+        (0..100).map(move |k| {
+            nalgebra::Point3::new(
+                p[0] + 0.3,
+                p[1] - 0.25 + k as f64 * 0.005,
+                0.02 + i as f64 * 0.01,
+            )
+        })
+    });
+    let obstacles = Obstacles::table(Some([0.0, 0.0, 1.0, -0.5])).with_points(wall, 0.005);
+    let around = graspd::ur::client::Surroundings {
+        arm: &arm,
+        obstacles: &obstacles,
+    };
+    let options = Options::default();
     bencher.bench_local(|| {
-        graspd::ur::client::check_clearance(&robot, &q, black_box(&steps), &table, 0.15, 0.01)
+        graspd::ur::client::check_clearance(&robot, &around, &q, black_box(&steps), &options, 0.08)
             .unwrap()
     });
 }

@@ -410,37 +410,68 @@ fn a_program_the_controller_ignores_is_reported() {
     assert_eq!(world.controller.state().errors, ["program ignored"]);
 }
 
-/// The table check: a posture with the elbow 0.19 m below the table (a real
+/// The arm check: a posture with the elbow 0.19 m below the table (a real
 /// IK branch for a low grasp, reached before the check existed) is refused,
-/// naming the move; the same path over a lower table passes.
+/// naming the move; the same path over a lower table passes; a move
+/// sweeping the wrist through another object in the view is refused.
 #[test]
-fn moves_into_the_table_are_refused() {
+fn moves_into_the_table_or_through_an_object_are_refused() {
+    use graspd::robot::collide::{ArmModel, Obstacles};
     let robot = graspd::robot::RobotProfile::builtin_ur5();
+    let chain = robot.chain.clone().unwrap();
+    let arm = ArmModel::new(&chain).unwrap();
+    let options = client::Options::default();
+    let check = |from: &[f64; 6], steps: &[script::Step], obstacles: &Obstacles| {
+        let around = client::Surroundings {
+            arm: &arm,
+            obstacles,
+        };
+        client::check_clearance(&robot, &around, from, steps, &options, 0.08)
+    };
     let from = [-0.851, -2.646, 0.736, 0.213, -2.348, 1.393];
     let elbow_down = [-0.343, -3.852, 2.077, 1.541, -2.751, 2.924];
     let steps = [script::Step::MoveJ(elbow_down)];
-    let table = [0.0, 0.0, 1.0, 0.0];
-    let e = client::check_clearance(&robot, &from, &steps, &table, 0.15, 0.01).unwrap_err();
-    assert!(e.contains("move 1 (movej) would take a link to "), "{e}");
-    // Standing in that posture: the elbow itself, 0.19 m under the table.
-    let e = client::check_clearance(&robot, &elbow_down, &steps, &table, 0.15, 0.01).unwrap_err();
-    assert!(
-        e.contains("a link to -0.188 m") && e.contains("at 0 %"),
-        "{e}"
-    );
-    let low_table = [0.0, 0.0, 1.0, -0.5];
-    client::check_clearance(&robot, &from, &steps, &low_table, 0.15, 0.01).unwrap();
+    let table = Obstacles::table(Some([0.0, 0.0, 1.0, 0.0]));
+    let e = check(&from, &steps, &table).unwrap_err();
+    assert!(e.starts_with("move 1 (movej) would take "), "{e}");
+    assert!(e.contains("from the table plane"), "{e}");
+    // Standing in that posture: the forearm's volume well under the table.
+    let e = check(&elbow_down, &steps, &table).unwrap_err();
+    assert!(e.contains("_link to -0.2") && e.contains("at 100 %"), "{e}");
+    let low_table = Obstacles::table(Some([0.0, 0.0, 1.0, -0.6]));
+    check(&from, &steps, &low_table).unwrap();
     // A movej whose ends are clear but whose middle dips is caught by sampling.
     let up = [0.0, -1.57, 0.0, -1.57, 0.0, 0.0];
-    let e = client::check_clearance(
-        &robot,
-        &up,
-        &[script::Step::MoveJ([0.0, -1.57, 3.1, -1.57, 0.0, 0.0])],
-        &[0.0, 0.0, 1.0, 0.3],
-        0.15,
-        0.01,
-    );
+    let swing = [script::Step::MoveJ([0.0, -1.57, 3.1, -1.57, 0.0, 0.0])];
+    let e = check(&up, &swing, &Obstacles::table(Some([0.0, 0.0, 1.0, 0.3])));
     assert!(e.is_err(), "the forearm swings down through z = 0.3");
+    // Another object where the wrist passes halfway through a base turn: a
+    // 6 cm block of seen points. The old check (origins vs the table) passed it.
+    let home = [0.0, -1.9, 1.9, -1.57, -1.57, 0.0];
+    let mut turned = home;
+    turned[0] += 0.8;
+    let mut mid = home;
+    mid[0] += 0.4;
+    let wrist = chain.frames(&mid)[5].translation.vector;
+    let block: Vec<nalgebra::Point3<f64>> = (0..7)
+        .flat_map(|i| (0..7).flat_map(move |j| (0..7).map(move |k| (i, j, k))))
+        .map(|(i, j, k)| {
+            nalgebra::Point3::from(
+                wrist + nalgebra::Vector3::new(i as f64, j as f64, k as f64) * 0.01
+                    - nalgebra::Vector3::repeat(0.03),
+            )
+        })
+        .collect();
+    let low = [0.0, 0.0, 1.0, -0.6];
+    let beside = Obstacles::table(Some(low)).with_points(block, 0.01);
+    let e = check(&home, &[script::Step::MoveJ(turned)], &beside).unwrap_err();
+    assert!(e.contains("of a point of the scene"), "{e}");
+    check(
+        &home,
+        &[script::Step::MoveJ(turned)],
+        &Obstacles::table(Some(low)),
+    )
+    .unwrap();
 }
 
 /// With the table plane the server reports moved up to where no program can

@@ -12,6 +12,7 @@
 mod lzf;
 pub mod pcd;
 pub mod ply;
+pub mod stl;
 pub mod wire;
 
 use std::path::{Path, PathBuf};

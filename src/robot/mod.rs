@@ -6,6 +6,7 @@
 //! the profile's `flange_from_sensor` is the hand–eye calibration, so
 //! `world_from_sensor = world_from_flange(joints) * flange_from_sensor`.
 
+pub mod collide;
 mod ik;
 pub mod motion;
 mod urdf;
@@ -13,7 +14,7 @@ mod urdf;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 pub use ik::{IkError, IkOptions};
-pub use urdf::{chain_from_str, load_urdf, UrdfError};
+pub use urdf::{chain_from_str, chain_from_str_in, load_urdf, UrdfError};
 
 use crate::planner::PlannerConfig;
 
@@ -55,6 +56,49 @@ pub struct Chain {
     /// (non-identity when `base` is not an ancestor of the tip's branch).
     pub prefix: Isometry3<f64>,
     pub joints: Vec<Joint>,
+    /// The URDF's `<collision>` elements of the links along the chain.
+    pub collision: Vec<LinkGeometry>,
+}
+
+/// One `<collision>` element of a link on a chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkGeometry {
+    pub link: String,
+    /// The link's frame is the chain's after this many joints (0: the
+    /// chain's start, before the first joint), each with its motion.
+    pub after_joints: usize,
+    /// `link_from_geometry`.
+    pub origin: Isometry3<f64>,
+    pub shape: Geometry,
+}
+
+/// A collision shape as a URDF gives it (metres; cylinders along z).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Geometry {
+    Box {
+        size: [f64; 3],
+    },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
+    Capsule {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
+    /// A mesh file (resolved against the URDF's folder), scaled per axis.
+    Mesh {
+        path: std::path::PathBuf,
+        scale: [f64; 3],
+    },
+    /// A mesh whose file was not found (the arm check refuses to run on it;
+    /// kinematics do not need it).
+    Unresolved {
+        filename: String,
+    },
 }
 
 /// Why joint state could not give a pose. Each names the joint.
@@ -172,6 +216,31 @@ impl Chain {
     /// `base_from_tip` for positions in chain order (as from [`Chain::positions`]).
     pub fn forward(&self, q: &[f64]) -> Isometry3<f64> {
         self.walk(q, |_| {})
+    }
+
+    /// `base_from_frame` after each joint's motion, the chain's start first:
+    /// entry `k` is the frame of links hanging after `k` joints.
+    pub fn frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let mut out = Vec::with_capacity(self.joints.len() + 1);
+        let mut t = self.prefix;
+        out.push(t);
+        let mut k = 0;
+        for j in &self.joints {
+            t *= j.origin;
+            match j.motion {
+                Motion::Fixed => {}
+                Motion::Revolute { axis } => {
+                    t *= UnitQuaternion::from_axis_angle(&axis, q[k]);
+                    k += 1;
+                }
+                Motion::Prismatic { axis } => {
+                    t *= Translation3::from(axis.into_inner() * q[k]);
+                    k += 1;
+                }
+            }
+            out.push(t);
+        }
+        out
     }
 }
 

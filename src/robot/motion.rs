@@ -5,9 +5,10 @@
 //! out with every move clear. All poses are in the robot's base frame;
 //! joints in rad, base to wrist 3, for six-joint arms.
 
-use nalgebra::{Isometry3, Point3, Translation3};
+use nalgebra::{Isometry3, Translation3};
 
-use super::{IkOptions, Motion, RobotProfile};
+use super::collide::{self, ArmModel, Hand, Obstacles};
+use super::{IkOptions, RobotProfile};
 use crate::planner::{Grasp, Pose};
 
 /// One move of a path.
@@ -35,8 +36,9 @@ pub struct Reach {
     pub tcp_offset_m: f64,
     /// How far to lift after closing, along the base z [m].
     pub lift_m: f64,
-    /// How far above the table plane every link past the shoulder, the
-    /// flange and the TCP must stay along each move [m].
+    /// How far every link past the shoulder and the gripper's palm must
+    /// stay from the table plane and the scene's points along each move
+    /// (the fingers: from the points; above the table) [m].
     pub table_clearance_m: f64,
 }
 
@@ -127,67 +129,50 @@ pub fn grasp_motion(
     })
 }
 
-/// Checks a path of moves against the table plane `[nx, ny, nz, d]` (n·p =
-/// d, n up, base frame): every joint origin past the shoulder (the first two
-/// only turn where the arm is mounted), the flange and the TCP must stay
-/// `clearance_m` above it. Each move is sampled in joint space from the joints
-/// before it — exactly how a joint move interpolates; for a linear move the
-/// tool's straight line is covered by its ends (a segment between two points
-/// above a plane stays above it) and the other links are approximated.
+/// What moves are checked against: the arm's shapes and what is around it.
+#[derive(Debug, Clone, Copy)]
+pub struct Surroundings<'a> {
+    pub arm: &'a ArmModel,
+    pub obstacles: &'a Obstacles,
+}
+
+/// Checks a path of moves from `from` ([`collide::check_moves`]): every
+/// link past the mount, the palm and the fingers (at `opening_m`) along
+/// each move — joint moves sampled in joint space, linear moves along the
+/// tool's line by IK — against the table plane and the scene's points, by
+/// `reach.table_clearance_m`. From move `target_from` on, the hand may
+/// touch the target.
 pub fn check_clearance(
     robot: &RobotProfile,
+    around: &Surroundings<'_>,
     from: &[f64; 6],
     moves: &[Move],
-    table_plane: &[f64; 4],
-    tcp_offset_m: f64,
-    clearance_m: f64,
+    reach: &Reach,
+    opening_m: f64,
+    target_from: usize,
 ) -> Result<(), String> {
     let chain = robot
         .chain
         .as_ref()
         .ok_or("the robot has no kinematic chain")?;
-    let mounted = chain
-        .joints
-        .iter()
-        .enumerate()
-        .filter(|(_, j)| j.motion != Motion::Fixed)
-        .nth(1)
-        .map_or(0, |(k, _)| k + 1);
-    let [nx, ny, nz, d] = *table_plane;
-    let height = |p: &Point3<f64>| nx * p.x + ny * p.y + nz * p.z - d;
-    let mut q0 = *from;
-    for (k, m) in moves.iter().enumerate() {
-        let (kind, q1) = match m {
-            Move::Joint(q) => ("movej", q),
-            Move::Linear(q) => ("movel", q),
-        };
-        const SAMPLES: usize = 24;
-        for i in 0..=SAMPLES {
-            let f = i as f64 / SAMPLES as f64;
-            let q: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| a + f * (b - a)).collect();
-            let mut points = chain.origins(&q).split_off(mounted);
-            let tcp = chain.forward(&q) * Point3::new(0.0, 0.0, tcp_offset_m);
-            points.push(tcp);
-            for (n, p) in points.iter().enumerate() {
-                let h = height(p);
-                if h < clearance_m {
-                    let what = if n + 1 == points.len() {
-                        "the TCP"
-                    } else {
-                        "a link"
-                    };
-                    return Err(format!(
-                        "move {} ({kind}) would take {what} to {:.3} m from the table plane at {:.0} % of the way (clearance {clearance_m:.3} m): not sent",
-                        k + 1,
-                        h,
-                        f * 100.0
-                    ));
-                }
-            }
-        }
-        q0 = *q1;
-    }
-    Ok(())
+    let g = &robot.planner.gripper;
+    let hand = Hand {
+        tcp_offset_m: reach.tcp_offset_m,
+        opening_m,
+        finger_depth_m: g.finger_depth_m,
+        finger_thickness_m: g.finger_thickness_m,
+        hand_width_m: g.hand_width_m,
+    };
+    collide::check_moves(
+        around.arm,
+        chain,
+        &hand,
+        from,
+        moves,
+        around.obstacles,
+        reach.table_clearance_m,
+        target_from,
+    )
 }
 
 /// When a direct move to the pre-grasp would dip into the table: go this far
@@ -211,28 +196,24 @@ pub fn seeds(current: &[f64; 6]) -> Vec<[f64; 6]> {
     out
 }
 
-/// The first path, over the IK seeds, whose moves stay clear of the table
-/// (the first that builds when no table is known); else the first reason.
+/// The first path, over the IK seeds, whose moves stay clear
+/// ([`check_clearance`], the hand at `opening_m`, the target touchable
+/// from move `target_from` of a path on; `None`: never); else the first
+/// reason.
 pub fn clear_path<T>(
     robot: &RobotProfile,
+    around: &Surroundings<'_>,
     reach: &Reach,
     current: &[f64; 6],
-    table_plane: &Option<[f64; 4]>,
+    opening_m: f64,
+    target_from: impl Fn(&[Move]) -> Option<usize>,
     build: impl Fn(&[f64; 6]) -> Result<(T, Vec<Move>), String>,
 ) -> Result<(T, Vec<Move>), String> {
     let mut first_error = None;
     for seed in seeds(current) {
         let checked = build(&seed).and_then(|(found, moves)| {
-            if let Some(p) = table_plane {
-                check_clearance(
-                    robot,
-                    current,
-                    &moves,
-                    p,
-                    reach.tcp_offset_m,
-                    reach.table_clearance_m,
-                )?;
-            }
+            let exempt = target_from(&moves).unwrap_or(usize::MAX);
+            check_clearance(robot, around, current, &moves, reach, opening_m, exempt)?;
             Ok((found, moves))
         });
         match checked {
@@ -241,24 +222,22 @@ pub fn clear_path<T>(
                 first_error.get_or_insert(e);
             }
         }
-        if table_plane.is_none() {
-            break;
-        }
     }
     Err(first_error.unwrap_or_else(|| "no path".into()))
 }
 
 /// The grasp as a path from `current` — pre-grasp, approach, lift — whose
-/// moves clear the table: straight to the pre-grasp, else first to 0.15 m
-/// above it and down in a line; each with the hand as planned, then
-/// half-turned; each from every IK seed. Else the plainest attempt's reason.
-/// The moves are the pre-grasp (one or two), the approach and the lift.
+/// moves are clear: straight to the pre-grasp, else first to 0.15 m above
+/// it and down in a line; each with the hand as planned, then half-turned;
+/// each from every IK seed. Else the plainest attempt's reason. The moves
+/// are the pre-grasp (one or two), the approach and the lift; the hand may
+/// touch the target in the last two.
 pub fn grasp_path(
     robot: &RobotProfile,
     grasp: &Grasp,
     reach: &Reach,
     current: &[f64; 6],
-    table_plane: &Option<[f64; 4]>,
+    around: &Surroundings<'_>,
 ) -> Result<(GraspMotion, Vec<Move>), String> {
     let path = |seed: &[f64; 6], turned: bool, raise_m: f64| {
         let m = grasp_motion(robot, grasp, reach, seed, turned)?;
@@ -279,9 +258,16 @@ pub fn grasp_path(
     let mut first = None;
     for raise_m in [0.0, APPROACH_FROM_ABOVE_M] {
         for turned in [false, true] {
-            match clear_path(robot, reach, current, table_plane, |s| {
-                path(s, turned, raise_m)
-            }) {
+            let approach = |m: &[Move]| Some(m.len().saturating_sub(2));
+            match clear_path(
+                robot,
+                around,
+                reach,
+                current,
+                grasp.opening_m,
+                approach,
+                |s| path(s, turned, raise_m),
+            ) {
                 Ok(p) => return Ok(p),
                 Err(e) => {
                     first.get_or_insert(e);

@@ -1,17 +1,20 @@
 <?xml version="1.0"?>
-<!-- graspd's built-in UR5 (CB-series) kinematics: the joint origins, axes
-     and limits of ros-industrial ur_description, without meshes or
-     inertias. Its `base` link is Universal Robots' base frame (the one the
-     controller and the published DH table use); `base_link` is that frame
-     turned 180° about z, as in ur_description. -->
+<!-- graspd's built-in UR5 (CB-series): the joint origins, axes and limits
+     of ros-industrial ur_description, without meshes or inertias. Its `base`
+     link is Universal Robots' base frame (the one the controller and the
+     published DH table use); `base_link` is that frame turned 180° about z,
+     as in ur_description. The collision shapes are our own primitives, each
+     sized to the bounding box of ur_description's collision mesh of that link
+     (in the link's frame): capsules for the arm's tubes (their round ends
+     on the joint axes), boxes and a cylinder for the wrist. -->
 <robot name="ur5">
-  <link name="base_link"/>
-  <link name="shoulder_link"/>
-  <link name="upper_arm_link"/>
-  <link name="forearm_link"/>
-  <link name="wrist_1_link"/>
-  <link name="wrist_2_link"/>
-  <link name="wrist_3_link"/>
+  <link name="base_link"><collision><origin rpy="0 0 0" xyz="0 0 0.012"/><geometry><cylinder radius="0.075" length="0.03"/></geometry></collision></link>
+  <link name="shoulder_link"><collision><origin rpy="0 0 0" xyz="0 0.0054 0.0017"/><geometry><box size="0.12 0.131 0.134"/></geometry></collision></link>
+  <link name="upper_arm_link"><collision><origin rpy="0 0 0" xyz="0 0.002 0.2125"/><geometry><capsule radius="0.064" length="0.425"/></geometry></collision></link>
+  <link name="forearm_link"><collision><origin rpy="0 0 0" xyz="0 -0.0014 0.196125"/><geometry><capsule radius="0.058" length="0.39225"/></geometry></collision></link>
+  <link name="wrist_1_link"><collision><origin rpy="0 0 0" xyz="0 0.09 -0.00485"/><geometry><box size="0.078 0.085 0.1047"/></geometry></collision></link>
+  <link name="wrist_2_link"><collision><origin rpy="0 0 0" xyz="0 -0.00485 0.09125"/><geometry><box size="0.078 0.1047 0.0843"/></geometry></collision></link>
+  <link name="wrist_3_link"><collision><origin rpy="1.57079632679 0 0" xyz="0 0.06455 0"/><geometry><cylinder radius="0.04" length="0.0345"/></geometry></collision></link>
   <link name="tool0"/>
   <link name="base"/>
   <joint name="shoulder_pan_joint" type="revolute">

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
-use super::{Chain, Joint, Motion};
+use super::{Chain, Geometry, Joint, LinkGeometry, Motion};
 
 /// Why a URDF could not give a chain. Names the file and what is wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -21,7 +21,7 @@ pub fn load_urdf(path: &Path, base: &str, tip: &str) -> Result<Chain, UrdfError>
         source_name: path.display().to_string(),
         what: e.to_string(),
     })?;
-    chain_from_str(&text, base, tip, &path.display().to_string())
+    chain_from_str_in(&text, base, tip, &path.display().to_string(), path.parent())
 }
 
 fn iso(o: &urdf_rs::Pose) -> Isometry3<f64> {
@@ -31,12 +31,63 @@ fn iso(o: &urdf_rs::Pose) -> Isometry3<f64> {
     )
 }
 
-/// Parses URDF text; `source_name` names it in errors.
+/// Parses URDF text; `source_name` names it in errors. Mesh files are
+/// resolved against the working folder.
 pub fn chain_from_str(
     text: &str,
     base: &str,
     tip: &str,
     source_name: &str,
+) -> Result<Chain, UrdfError> {
+    chain_from_str_in(text, base, tip, source_name, None)
+}
+
+/// Where mesh `filename` of a URDF in `dir` is: a plain path relative to
+/// `dir`; a `package://` or `file://` one by its name under `dir` (at most
+/// four folders deep), preferring a path with `collision` in it — a URDF
+/// copied out of its ROS package keeps its meshes beside it, not where the
+/// package was.
+fn resolve_mesh(filename: &str, dir: &Path) -> Option<std::path::PathBuf> {
+    if let Some(rest) = filename.strip_prefix("file://") {
+        let p = Path::new(rest);
+        return p.exists().then(|| p.to_path_buf());
+    }
+    let Some(rest) = filename.strip_prefix("package://") else {
+        let p = dir.join(filename);
+        return p.exists().then_some(p);
+    };
+    let name = Path::new(rest).file_name()?;
+    let mut found = Vec::new();
+    let mut stack = vec![(dir.to_path_buf(), 0)];
+    while let Some((d, depth)) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() && depth < 4 {
+                stack.push((p, depth + 1));
+            } else if p.file_name() == Some(name) {
+                found.push(p);
+            }
+        }
+    }
+    found.sort();
+    found
+        .iter()
+        .find(|p| p.to_string_lossy().contains("collision"))
+        .or(found.first())
+        .cloned()
+}
+
+/// As [`chain_from_str`], with mesh files resolved against `dir` (the
+/// URDF's folder); `None`: the working folder.
+pub fn chain_from_str_in(
+    text: &str,
+    base: &str,
+    tip: &str,
+    source_name: &str,
+    dir: Option<&Path>,
 ) -> Result<Chain, UrdfError> {
     let err = |what: String| UrdfError {
         source_name: source_name.to_string(),
@@ -82,6 +133,51 @@ pub fn chain_from_str(
         root_from_base *= iso(&j.origin);
     }
     let mut joints = Vec::new();
+    let mut collision = Vec::new();
+    let dir = dir.unwrap_or(Path::new("."));
+    let mut add_geometry = |link_name: &str, after_joints: usize| {
+        let Some(link) = robot.links.iter().find(|l| l.name == link_name) else {
+            return;
+        };
+        for c in &link.collision {
+            let shape = match &c.geometry {
+                urdf_rs::Geometry::Box { size } => Geometry::Box { size: **size },
+                urdf_rs::Geometry::Cylinder { radius, length } => Geometry::Cylinder {
+                    radius: *radius,
+                    length: *length,
+                },
+                urdf_rs::Geometry::Capsule { radius, length } => Geometry::Capsule {
+                    radius: *radius,
+                    length: *length,
+                },
+                urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere { radius: *radius },
+                urdf_rs::Geometry::Mesh { filename, scale } => match resolve_mesh(filename, dir) {
+                    Some(path) => Geometry::Mesh {
+                        path,
+                        scale: scale.as_deref().copied().unwrap_or([1.0; 3]),
+                    },
+                    None => Geometry::Unresolved {
+                        filename: format!("{filename} (not found under {})", dir.display()),
+                    },
+                },
+            };
+            collision.push(LinkGeometry {
+                link: link_name.to_string(),
+                after_joints,
+                origin: iso(&c.origin),
+                shape,
+            });
+        }
+    };
+    // The link the chain starts from: the common ancestor of base and tip.
+    let start = to_tip
+        .get(common)
+        .map(|&k| robot.joints[k].parent.link.clone())
+        .unwrap_or_else(|| tip.to_string());
+    add_geometry(&start, 0);
+    for (n, &k) in to_tip[common..].iter().enumerate() {
+        add_geometry(&robot.joints[k].child.link, n + 1);
+    }
     for &k in &to_tip[common..] {
         let j = &robot.joints[k];
         let axis = Unit::try_new(
@@ -122,5 +218,6 @@ pub fn chain_from_str(
         tip: tip.to_string(),
         prefix: root_from_base.inverse(),
         joints,
+        collision,
     })
 }

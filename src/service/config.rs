@@ -165,9 +165,14 @@ impl RobotConfig {
                 path.to_string(),
             )),
         };
+        let dir = self
+            .urdf
+            .as_deref()
+            .filter(|p| !p.starts_with("builtin:"))
+            .and_then(|p| std::path::Path::new(p).parent());
         let chain = match &text {
             Some((t, name)) => Some(
-                robot::chain_from_str(t, &self.base_link, &self.flange_link, name)
+                robot::chain_from_str_in(t, &self.base_link, &self.flange_link, name, dir)
                     .map_err(|e| format!("{key}.urdf: {e}"))?,
             ),
             None => None,

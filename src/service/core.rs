@@ -535,6 +535,12 @@ impl From<&PlanReply> for proto::PlanResponse {
                 .and_then(|o| o.table_plane)
                 .map(|p| p.to_vec())
                 .unwrap_or_default(),
+            object_extent: r
+                .plan
+                .object
+                .as_ref()
+                .map(|o| o.extent_m.to_vec())
+                .unwrap_or_default(),
             object_pose: r.plan.object.as_ref().map(|o| {
                 pose_msg(
                     &o.world_from_object.position,

@@ -9,6 +9,8 @@ use super::episode::{self, reachable_first_view};
 use super::{Camera, Scene, Shape};
 use crate::planner::geom::SplitMix64;
 use crate::planner::{self, Outcome};
+use crate::robot::collide::{ArmModel, Obstacles};
+use crate::robot::motion::{self, Reach, Surroundings};
 use crate::robot::RobotProfile;
 
 /// Per-object results.
@@ -48,16 +50,63 @@ pub(super) fn count(stops: &mut Vec<(String, usize)>, reason: String) {
     }
 }
 
-/// Whether the arm has a grasp path from `joints` whose moves all clear the
-/// table (top at z = 0 in the base frame) — the path the reference client
-/// turns into its program.
-fn arm_can_execute(robot: &RobotProfile, grasp: &crate::planner::Grasp, joints: &[f64]) -> bool {
-    let Ok(q) = <[f64; 6]>::try_from(joints) else {
+/// Whether the arm can carry out `grasp` from `joints`: the path the
+/// reference client would choose — its search over IK seeds, hand turns and
+/// approaches, each path checked with the arm's volumes against the last
+/// view's points (the table and the object's box here from the truth; the
+/// client takes them from graspd's answer) — and that path checked again
+/// against the true scene (the objects' surfaces at 1 cm). Same checks,
+/// same margins.
+fn arm_can_execute(
+    robot: &RobotProfile,
+    arm: &ArmModel,
+    scene: &Scene,
+    grasp: &crate::planner::Grasp,
+    joints: &[f64],
+    last_view: Option<&(crate::cloud::PointCloud, nalgebra::Isometry3<f64>)>,
+) -> bool {
+    let (Ok(q), Some((cloud, world_from_sensor))) = (<[f64; 6]>::try_from(joints), last_view)
+    else {
         return false;
     };
     let table = Some([0.0, 0.0, 1.0, 0.0]);
-    let reach = crate::robot::motion::Reach::default();
-    crate::robot::motion::grasp_path(robot, grasp, &reach, &q, &table).is_ok()
+    let truth = scene.surface_points(0.01);
+    let Some((lo, hi)) = truth.first().map(|f| {
+        truth
+            .iter()
+            .fold((*f, *f), |(lo, hi), p| (lo.inf(p), hi.sup(p)))
+    }) else {
+        return false;
+    };
+    let seen = Obstacles::table(table)
+        .with_view(cloud, world_from_sensor, robot.planner.sensor.min_range_m)
+        .with_target(lo, hi);
+    let reach = Reach::default();
+    let around = Surroundings {
+        arm,
+        obstacles: &seen,
+    };
+    let Ok((_, moves)) = motion::grasp_path(robot, grasp, &reach, &q, &around) else {
+        return false;
+    };
+    let real = Obstacles::table(table)
+        .with_points(truth, 0.01)
+        .with_target(lo, hi);
+    let around = Surroundings {
+        arm,
+        obstacles: &real,
+    };
+    let approach = moves.len().saturating_sub(2);
+    motion::check_clearance(
+        robot,
+        &around,
+        &q,
+        &moves,
+        &reach,
+        grasp.opening_m,
+        approach,
+    )
+    .is_ok()
 }
 
 /// Runs `poses` episodes per object.
@@ -70,6 +119,7 @@ pub fn run(
     lying: bool,
 ) -> Result<Vec<ObjectRow>, String> {
     let robot = RobotProfile::builtin_ur5();
+    let arm = ArmModel::new(robot.chain.as_ref().ok_or("the UR5 has a chain")?)?;
     let camera = Camera {
         noise: noise.then(|| super::Noise::kinect(seed)),
         ..Camera::xtion()
@@ -136,7 +186,14 @@ pub fn run(
                     }
                     if j.holds_at(0.5) {
                         row.success_mu_05 += 1;
-                        if arm_can_execute(&robot, grasp, &ep.joints) {
+                        if arm_can_execute(
+                            &robot,
+                            &arm,
+                            &scene,
+                            grasp,
+                            &ep.joints,
+                            ep.last_view.as_ref(),
+                        ) {
                             row.success_arm_clear += 1;
                         }
                     }
@@ -173,7 +230,7 @@ pub fn run(
 /// The table as text, like the paper's Table I with the success figures beside it.
 pub fn table(rows: &[ObjectRow], max_views: usize) -> String {
     let mut s = format!(
-        "| object | poses | 1 view | 2 views | >2 | no grasp (≤{max_views} views) | holds at μ=0.5 | … and the arm clears the table | median min-μ | XOY δ [rad] | XOZ |Z1−Z2| [mm] | plan [ms/view] |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "| object | poses | 1 view | 2 views | >2 | no grasp (≤{max_views} views) | holds at μ=0.5 | … and the arm's path is clear | median min-μ | XOY δ [rad] | XOZ |Z1−Z2| [mm] | plan [ms/view] |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
     for r in rows {

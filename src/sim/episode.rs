@@ -30,6 +30,8 @@ pub struct Episode {
     pub plan_ms: f64,
     /// The arm's joints at the last view [rad].
     pub joints: Vec<f64>,
+    /// The last view's cloud and `world_from_sensor`.
+    pub last_view: Option<(crate::cloud::PointCloud, Isometry3<f64>)>,
     /// Why the loop stopped, when it did not end in a grasp.
     pub stop: Option<String>,
 }
@@ -170,6 +172,7 @@ pub fn run(
         judgement: None,
         plan_ms,
         joints: joints.to_vec(),
+        last_view: None,
         stop: Some(why),
     };
     loop {
@@ -187,6 +190,7 @@ pub fn run(
                     judgement,
                     plan_ms,
                     joints: q,
+                    last_view: Some((cloud, world_from_sensor)),
                     stop: None,
                 });
             }

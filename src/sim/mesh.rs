@@ -28,19 +28,6 @@ struct Node {
 
 const LEAF: usize = 4;
 
-/// Three finite coordinates from the rest of text line `n` (0-based).
-fn parse_vertex<'a>(it: impl Iterator<Item = &'a str>, n: usize) -> Result<Point3<f64>, String> {
-    let c: Vec<f64> = it
-        .take(3)
-        .map(|s| s.parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("line {}: bad vertex", n + 1))?;
-    if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
-        return Err(format!("line {}: a vertex needs 3 finite numbers", n + 1));
-    }
-    Ok(Point3::new(c[0], c[1], c[2]))
-}
-
 impl Mesh {
     /// Reads a binary or ASCII STL file.
     pub fn from_stl(path: &Path) -> Result<Self, String> {
@@ -48,36 +35,9 @@ impl Mesh {
         Self::parse_stl(&bytes).map_err(|e| format!("{}: {e}", path.display()))
     }
 
-    /// Parses STL bytes: binary when the triangle count matches the size,
-    /// else ASCII (`vertex x y z` lines, three per facet).
+    /// Parses STL bytes (binary or ASCII: [`crate::cloud::stl`]).
     pub fn parse_stl(bytes: &[u8]) -> Result<Self, String> {
-        let mut vertices = Vec::new();
-        if bytes.len() >= 84 {
-            let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
-            if bytes.len() == 84 + n.saturating_mul(50) {
-                for k in 0..n {
-                    let t = &bytes[84 + 50 * k..];
-                    for v in 0..3 {
-                        let c = |i: usize| {
-                            let at = 12 + 12 * v + 4 * i;
-                            f32::from_le_bytes([t[at], t[at + 1], t[at + 2], t[at + 3]]) as f64
-                        };
-                        vertices.push(Point3::new(c(0), c(1), c(2)));
-                    }
-                }
-                return Self::from_soup(vertices);
-            }
-        }
-        let text = std::str::from_utf8(bytes).map_err(|_| {
-            "neither binary STL (size does not match its triangle count) nor ASCII".to_string()
-        })?;
-        for (n, line) in text.lines().enumerate() {
-            let mut it = line.split_whitespace();
-            if it.next() == Some("vertex") {
-                vertices.push(parse_vertex(it, n)?);
-            }
-        }
-        Self::from_soup(vertices)
+        Self::from_soup(crate::cloud::stl::triangle_soup(bytes)?)
     }
 
     /// Triangles as consecutive vertex triples.
@@ -207,7 +167,7 @@ impl Mesh {
         for (n, line) in text.lines().enumerate() {
             let mut it = line.split_whitespace();
             match it.next() {
-                Some("v") => vertices.push(parse_vertex(it, n)?),
+                Some("v") => vertices.push(crate::cloud::stl::parse_vertex(it, n)?),
                 Some("f") => {
                     let idx: Vec<u32> = it
                         .map(|s| {

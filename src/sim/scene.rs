@@ -335,6 +335,46 @@ impl Scene {
         (vol > 0.0).then(|| (vol, Point3::from(moment / vol)))
     }
 
+    /// Points on the objects' surfaces (the table left out), at most
+    /// `spacing_m` apart along each triangle's edges: the true scene as the
+    /// arm check takes it.
+    pub fn surface_points(&self, spacing_m: f64) -> Vec<Point3<f64>> {
+        let mut out = Vec::new();
+        let mut sample = |m: &Mesh, place: &dyn Fn(&Point3<f64>) -> Point3<f64>| {
+            for t in &m.triangles {
+                let [a, b, c] = t.map(|i| place(&m.vertices[i as usize]));
+                let longest = (b - a).norm().max((c - a).norm()).max((c - b).norm());
+                let n = ((longest / spacing_m).ceil() as usize).clamp(1, 200);
+                for i in 0..=n {
+                    for j in 0..=n - i {
+                        let (u, v) = (i as f64 / n as f64, j as f64 / n as f64);
+                        out.push(a + (b - a) * u + (c - a) * v);
+                    }
+                }
+            }
+        };
+        for p in &self.primitives {
+            match p {
+                Primitive::Table { .. } => {}
+                Primitive::Revolved { axis_xy, profile } => {
+                    let m = Mesh::revolved(profile, 48);
+                    sample(&m, &|v| {
+                        Point3::new(v.x + axis_xy[0], v.y + axis_xy[1], v.z)
+                    });
+                }
+                Primitive::Cuboid {
+                    world_from_box,
+                    half,
+                } => {
+                    let m = Mesh::cuboid(Point3::origin(), *half);
+                    sample(&m, &|v| world_from_box * v);
+                }
+                Primitive::Mesh(m) => sample(m, &|v| *v),
+            }
+        }
+        out
+    }
+
     /// Height of the tallest object [m].
     pub fn objects_height(&self) -> f64 {
         self.primitives

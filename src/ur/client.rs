@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 use nalgebra::Isometry3;
 
 pub use super::motion::{
-    check_clearance, grasp_motion, grasp_program, view_program, GraspMotion, ViewTarget,
+    check_clearance, grasp_motion, grasp_program, view_program, GraspMotion, Surroundings,
+    ViewTarget,
 };
 use super::rtde;
 use super::script::{self, Limits, Step};
@@ -23,6 +24,7 @@ use crate::cloud::wire::Codec;
 use crate::cloud::PointCloud;
 use crate::planner::Answer;
 use crate::planner::{Outcome, Pose};
+use crate::robot::collide::{ArmModel, Obstacles};
 use crate::robot::RobotProfile;
 use crate::service::client::{self, Encoding};
 use crate::service::proto;
@@ -369,18 +371,62 @@ fn confirmed(
 }
 
 /// How a program was checked, for the log.
-fn clearance_note(table_plane: &Option<[f64; 4]>, steps: &[Step], options: &Options) -> String {
+fn clearance_note(obstacles: &Obstacles, steps: &[Step], options: &Options) -> String {
     let moves = steps
         .iter()
         .filter(|s| matches!(s, Step::MoveJ(_) | Step::MoveL(_)))
         .count();
-    match table_plane {
+    let points = obstacles.points().len();
+    match obstacles.table {
         Some(_) => format!(
-            "; {moves} move(s) clear the table by ≥ {:.3} m",
+            "; {moves} move(s): link and gripper volumes clear the table and {points} seen point(s) by ≥ {:.3} m",
             options.table_clearance_m
         ),
-        None => "; no table seen, path not checked".into(),
+        None => format!(
+            "; no table seen: {moves} move(s) checked against {points} seen point(s) only"
+        ),
     }
+}
+
+/// What the arm must keep clear of after a view: the table graspd found
+/// (kept across views), the view's points in the base frame (from the
+/// sensor's least range: [`Obstacles::with_view`]), and the object to grasp
+/// (its box, 1 cm larger) which the hand may touch.
+fn surroundings_of(
+    robot: &RobotProfile,
+    table_plane: Option<[f64; 4]>,
+    cloud: &PointCloud,
+    world_from_sensor: &Isometry3<f64>,
+    resp: &proto::PlanResponse,
+) -> Obstacles {
+    let least = robot.planner.sensor.min_range_m;
+    let mut o = Obstacles::table(table_plane).with_view(cloud, world_from_sensor, least);
+    let extent = <[f64; 3]>::try_from(resp.object_extent.as_slice());
+    if let (Some(p), Ok(extent)) = (&resp.object_pose, extent) {
+        let (t, q) = (
+            p.position.unwrap_or_default(),
+            p.orientation.unwrap_or_default(),
+        );
+        let pose = Pose {
+            position: [t.x, t.y, t.z],
+            orientation: [q.x, q.y, q.z, q.w],
+        }
+        .to_isometry();
+        let h = extent.map(|e| e / 2.0 + 0.01);
+        let corners = (0..8).map(|k| {
+            let c = |i: usize| if k >> i & 1 == 1 { h[i] } else { -h[i] };
+            pose * nalgebra::Point3::new(c(0), c(1), c(2))
+        });
+        let (lo, hi) = corners.fold(
+            (
+                nalgebra::Point3::from([f64::INFINITY; 3]),
+                nalgebra::Point3::from([f64::NEG_INFINITY; 3]),
+            ),
+            |(lo, hi), p| (lo.inf(&p), hi.sup(&p)),
+        );
+        o = o.with_target(lo, hi);
+    }
+    o
 }
 
 /// The request for one view, in the chosen (or the smallest 1 mm) encoding.
@@ -444,6 +490,13 @@ pub fn run(
         .joint_names()
         .map(String::from)
         .collect();
+    let arm_model = ArmModel::new(
+        robot
+            .chain
+            .as_ref()
+            .ok_or("the robot has no kinematic chain")?,
+    )
+    .map_err(|e| format!("the arm's collision shapes: {e}"))?;
     let mut table_plane: Option<[f64; 4]> = None;
     let mut session = Session {
         views: Vec::new(),
@@ -518,6 +571,11 @@ pub fn run(
             }
             None => Isometry3::identity(),
         };
+        let obstacles = surroundings_of(robot, table_plane, &cloud, &world_from_sensor, &resp);
+        let around = Surroundings {
+            arm: &arm_model,
+            obstacles: &obstacles,
+        };
         session.views.push(View {
             joints,
             cloud,
@@ -536,7 +594,7 @@ pub fn run(
                 let mut first_error = None;
                 let mut found = None;
                 for (rank, grasp) in std::iter::once(best).chain(alternatives).enumerate() {
-                    match grasp_program(robot, grasp, options, &joints, &table_plane) {
+                    match grasp_program(robot, grasp, options, &joints, &around) {
                         Ok(program) => {
                             found = Some((rank, grasp, program));
                             break;
@@ -583,7 +641,7 @@ pub fn run(
                         fmt_q(&motion.grasp),
                         fmt_q(&motion.lift),
                         options.tcp_offset_m,
-                        clearance_note(&table_plane, &steps, options)
+                        clearance_note(&obstacles, &steps, options)
                     ),
                 );
                 session.motion = Some(motion);
@@ -613,7 +671,7 @@ pub fn run(
                     ),
                 );
                 let ((q, k), steps) =
-                    match view_program(robot, next_view, options, &joints, &table_plane) {
+                    match view_program(robot, next_view, options, &joints, &around) {
                         Ok(found) => found,
                         Err(e) => return finish(session, log, Some(e)),
                     };
@@ -634,7 +692,7 @@ pub fn run(
                     format!(
                         "next view at {}{}",
                         fmt_q(&q),
-                        clearance_note(&table_plane, &steps, options)
+                        clearance_note(&obstacles, &steps, options)
                     ),
                 );
                 if !confirmed(arm, options, "graspd_view", &steps, log)? {

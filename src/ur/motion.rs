@@ -1,13 +1,15 @@
 //! Arm motions for the reference client as URScript steps: the grasp's
 //! program (the robot-level path of `robot::motion`, with the gripper's
-//! lines between its moves) and the move to a next view, each checked
-//! against the table plane graspd reports. All poses are in the robot's base
-//! frame; joints in rad, base to wrist 3.
+//! lines between its moves) and the move to a next view, each checked with
+//! the arm's volumes against the table plane graspd reports and the points
+//! of the last view. All poses are in the robot's base frame; joints in rad,
+//! base to wrist 3.
 
 use super::client::Options;
 use super::script::Step;
 use crate::planner::{Grasp, NextView};
 pub use crate::robot::motion::GraspMotion;
+pub use crate::robot::motion::Surroundings;
 use crate::robot::motion::{self, Move, Reach};
 use crate::robot::RobotProfile;
 use crate::sim::episode::reach_view;
@@ -45,23 +47,25 @@ fn moves_of(steps: &[Step]) -> Vec<Move> {
         .collect()
 }
 
-/// Checks a program's path against the table plane `[nx, ny, nz, d]`
-/// (`robot::motion::check_clearance` on its moves).
+/// Checks a program's path (`robot::motion::check_clearance` on its
+/// moves), the gripper open to `opening_m`, never touching a target.
 pub fn check_clearance(
     robot: &RobotProfile,
+    around: &Surroundings<'_>,
     from: &[f64; 6],
     steps: &[Step],
-    table_plane: &[f64; 4],
-    tcp_offset_m: f64,
-    clearance_m: f64,
+    options: &Options,
+    opening_m: f64,
 ) -> Result<(), String> {
+    let moves = moves_of(steps);
     motion::check_clearance(
         robot,
+        around,
         from,
-        &moves_of(steps),
-        table_plane,
-        tcp_offset_m,
-        clearance_m,
+        &moves,
+        &options.reach(),
+        opening_m,
+        usize::MAX,
     )
 }
 
@@ -84,9 +88,9 @@ pub fn grasp_program(
     grasp: &Grasp,
     options: &Options,
     current: &[f64; 6],
-    table_plane: &Option<[f64; 4]>,
+    around: &Surroundings<'_>,
 ) -> Result<(GraspMotion, Vec<Step>), String> {
-    let (m, moves) = motion::grasp_path(robot, grasp, &options.reach(), current, table_plane)?;
+    let (m, moves) = motion::grasp_path(robot, grasp, &options.reach(), current, around)?;
     // The path ends approach, lift: the gripper closes between them.
     let (lift, rest) = moves.split_last().ok_or("an empty grasp path")?;
     let mut steps = vec![Step::Raw(options.gripper_open.clone())];
@@ -107,7 +111,7 @@ pub fn view_program(
     next_view: &NextView,
     options: &Options,
     current: &[f64; 6],
-    table_plane: &Option<[f64; 4]>,
+    around: &Surroundings<'_>,
 ) -> Result<(ViewTarget, Vec<Step>), String> {
     let path = |seed: &[f64; 6]| {
         let (q, k) = reach_view(robot, next_view, seed)
@@ -117,6 +121,16 @@ pub fn view_program(
             .map_err(|_| "six joints expected".to_string())?;
         Ok(((q, k), vec![Move::Joint(q)]))
     };
-    let (target, moves) = motion::clear_path(robot, &options.reach(), current, table_plane, path)?;
+    // The gripper may stand open: checked at its full opening.
+    let open = robot.planner.gripper.max_opening_m;
+    let (target, moves) = motion::clear_path(
+        robot,
+        around,
+        &options.reach(),
+        current,
+        open,
+        |_| None,
+        path,
+    )?;
     Ok((target, moves.iter().map(step_of).collect()))
 }
