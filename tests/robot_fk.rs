@@ -83,3 +83,43 @@ fn missing_links_are_named() {
         "{e}"
     );
 }
+
+/// The shared UR5 URDF's collision meshes (`package://` paths, found by name
+/// under the URDF's folder) become one convex hull per link; the built-in
+/// UR5's primitives, sized to those meshes, never put the arm's lowest
+/// point above the hulls' (5 mm slack) nor more than 2.5 cm below it (box
+/// corners around round joints: 2.1 cm at worst), over random poses.
+#[test]
+fn the_built_in_collision_shapes_follow_the_ur5_meshes() {
+    use graspd::robot::collide::ArmModel;
+    let Some(path) = common::data_file("robots/ur5/ur5_robot.urdf") else {
+        return;
+    };
+    let meshes = load_urdf(&path, "base", "tool0").unwrap();
+    let hulls = ArmModel::new(&meshes).unwrap();
+    assert!(format!("{hulls:?}").contains("forearm_link"), "{hulls:?}");
+    let builtin = RobotProfile::builtin_ur5().chain.unwrap();
+    let prims = ArmModel::new(&builtin).unwrap();
+    let mut rng = SplitMix64::new(7);
+    let mut worst: f64 = 0.0;
+    for _ in 0..300 {
+        let q: [f64; 6] =
+            std::array::from_fn(|k| (rng.unit() * 2.0 - 1.0) * if k == 2 { 3.1 } else { 6.2 });
+        let plane = [0.0, 0.0, 1.0, 0.0];
+        let (a, b) = (
+            hulls.height_above(&meshes, &q, &plane),
+            prims.height_above(&builtin, &q, &plane),
+        );
+        assert!(a.is_finite() && b.is_finite());
+        // The primitives may be larger than the hulls, never much smaller.
+        assert!(
+            b <= a + 0.005,
+            "at {q:?}: primitives {b:.3} m, meshes {a:.3} m"
+        );
+        worst = worst.max(a - b);
+    }
+    assert!(
+        worst < 0.015,
+        "the primitives reach {worst:.3} m lower than the meshes"
+    );
+}

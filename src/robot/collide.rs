@@ -193,6 +193,25 @@ impl ArmModel {
     }
 }
 
+impl ArmModel {
+    /// How far the lowest link past the mount (the gripper left out) lies
+    /// above `plane` `[nx, ny, nz, d]` at joints `q` [m; negative: below].
+    pub fn height_above(&self, chain: &Chain, q: &[f64; 6], plane: &[f64; 4]) -> f64 {
+        let frames = chain.frames(q);
+        let [nx, ny, nz, d] = *plane;
+        self.parts
+            .iter()
+            .filter(|p| p.kind == Kind::Link)
+            .filter_map(|p| {
+                let pose = to_pose(&(frames[p.after_joints] * p.origin));
+                let s = p.shape.as_support_map()?;
+                let low = s.support_point(&pose, Vector::new(-nx, -ny, -nz));
+                Some(nx * low.x + ny * low.y + nz * low.z - d)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
 /// What the arm must keep clear of, in the base frame.
 #[derive(Debug, Clone, Default)]
 pub struct Obstacles {
