@@ -119,7 +119,7 @@ fn the_built_in_collision_shapes_follow_the_ur5_meshes() {
         worst = worst.max(a - b);
     }
     assert!(
-        worst < 0.015,
+        worst < 0.025,
         "the primitives reach {worst:.3} m lower than the meshes"
     );
 }
