@@ -494,8 +494,10 @@ fn place(
     (hand, verdict)
 }
 
-/// How far past the sides' widest depth the fingertips must reach [m].
-const CONTACT_REACH_M: f64 = 0.005;
+/// How far past the sides' widest depth the fingertips must reach [m]: 0,
+/// the widest line itself (5 mm cost lying cylinders, whose axis lies a
+/// finger depth down, 5 of 50 held bottles in the arm benchmark).
+const CONTACT_REACH_M: f64 = 0.0;
 
 /// Axis-aligned box in the object frame.
 #[derive(Debug, Clone, Copy)]

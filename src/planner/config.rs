@@ -364,7 +364,7 @@ pub struct ApproachConfig {
     /// sides seen at a grazing angle — a can from above — are wider than
     /// their points show. The paper opens to the seen width.
     pub open_wide: bool,
-    /// The fingertips must reach 5 mm past the depth where the sides are
+    /// The fingertips must reach the depth where the sides are
     /// widest (the points within 3 mm of each row's extreme), not only the
     /// boundary band's mean depth: a round side's widest line lies deeper
     /// than that mean, and where something in front stops the palm early (a

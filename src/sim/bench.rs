@@ -86,8 +86,14 @@ fn arm_can_execute(
         arm,
         obstacles: &seen,
     };
-    let Ok((_, moves)) = motion::grasp_path(robot, grasp, &reach, &q, &around) else {
-        return false;
+    let (_, moves) = match motion::grasp_path(robot, grasp, &reach, &q, &around) {
+        Ok(p) => p,
+        Err(e) => {
+            if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                eprintln!("arm: no clear path by the view: {e}");
+            }
+            return false;
+        }
     };
     let real = Obstacles::table(table)
         .with_points(truth, 0.01)
