@@ -91,6 +91,20 @@ enum Command {
     UrSim(crate::ur::command::UrSimArgs),
     /// Send one cloud to a running graspd and print the answer.
     Call(CallArgs),
+    /// Ask a running graspd whether it serves (grpc.health.v1): exit 0 when
+    /// SERVING, 1 otherwise — a container HEALTHCHECK or probe needing
+    /// nothing but this binary.
+    Health {
+        /// Server address: host:port or http://host:port.
+        #[arg(long, default_value = "127.0.0.1:50051")]
+        addr: String,
+        /// The service to ask about ("" = the server as a whole).
+        #[arg(long, default_value = "grasp.v1.GraspPlanner")]
+        service: String,
+        /// Give up after this long [ms].
+        #[arg(long, default_value_t = 2000)]
+        timeout_ms: u64,
+    },
     /// Objects × random standing poses through the closed loop (UR5, wrist camera,
     /// next views followed), judged on the true geometry; prints Table I-style figures.
     SimBench {
@@ -223,6 +237,11 @@ pub fn main() -> ExitCode {
             workers,
         } => run_serve(config.as_deref(), listen, workers),
         Command::Call(args) => run_call(args),
+        Command::Health {
+            addr,
+            service,
+            timeout_ms,
+        } => run_health(&addr, &service, timeout_ms),
         Command::Ur5(args) => crate::ur::command::run(args),
         Command::UrSim(args) => crate::ur::command::run_sim(args, || {
             runtime()?.block_on(terminate());
@@ -683,6 +702,23 @@ fn run_serve(
 
 fn parse_codec(s: &str) -> Result<crate::cloud::wire::Codec, String> {
     s.parse().map_err(|e| format!("--{e}"))
+}
+
+fn run_health(addr: &str, service: &str, timeout_ms: u64) -> Result<(), String> {
+    let timeout = std::time::Duration::from_millis(timeout_ms.clamp(1, 600_000));
+    let (serving, status) =
+        runtime()?.block_on(crate::service::client::health_check(addr, service, timeout))?;
+    let what = if service.is_empty() {
+        "(server)"
+    } else {
+        service
+    };
+    println!("{addr} {what}: {status}");
+    if serving {
+        Ok(())
+    } else {
+        Err(format!("{addr} {what}: {status}"))
+    }
 }
 
 fn run_call(args: CallArgs) -> Result<(), String> {

@@ -186,6 +186,15 @@ fn serve_exits_cleanly_on_sigterm() {
         .read_line(&mut first)
         .unwrap();
     assert_eq!(first.trim_end(), format!("graspd listening on {addr}"));
+    // `graspd health`, what a container HEALTHCHECK runs: grpc.health.v1.
+    let (ok, text, err) = graspd(&["health", "--addr", &addr]);
+    assert!(ok, "{err}");
+    assert_eq!(
+        text.trim_end(),
+        format!("{addr} grasp.v1.GraspPlanner: SERVING")
+    );
+    let (ok, _, err) = graspd(&["health", "--addr", &addr, "--service", "grasp.v9.Nothing"]);
+    assert!(!ok && err.contains("service not registered"), "{err}");
     // A call from a "second terminal", over gRPC and over HTTP.
     let (ok, text, err) = graspd(&["call", "--synthetic", "bottle", "--addr", &addr]);
     assert!(ok, "{err}");

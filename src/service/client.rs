@@ -113,6 +113,37 @@ pub async fn connect_channel(
         .map_err(|e| describe_error(&host_port, &e))
 }
 
+/// The `grpc.health.v1` status of `service` ("" = the server as a whole)
+/// at `addr`, within `timeout`: `Ok(true)` when SERVING.
+pub async fn health_check(
+    addr: &str,
+    service: &str,
+    timeout: std::time::Duration,
+) -> Result<(bool, String), String> {
+    use tonic_health::pb::health_check_response::ServingStatus;
+    let check = async {
+        let channel = connect_channel(addr, timeout).await?;
+        let mut c = tonic_health::pb::health_client::HealthClient::new(channel);
+        let r = c
+            .check(tonic_health::pb::HealthCheckRequest {
+                service: service.to_string(),
+            })
+            .await
+            .map_err(|s| format!("health check of {addr}: {}", s.message()))?;
+        let status = r.into_inner().status();
+        Ok((
+            status == ServingStatus::Serving,
+            status.as_str_name().to_string(),
+        ))
+    };
+    tokio::time::timeout(timeout, check).await.map_err(|_| {
+        format!(
+            "health check of {addr}: no answer within {} ms",
+            timeout.as_millis()
+        )
+    })?
+}
+
 pub fn codec_to_proto(c: Codec) -> i32 {
     match c {
         Codec::None => proto::Codec::None as i32,

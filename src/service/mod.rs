@@ -117,12 +117,20 @@ pub async fn run(
     let listener = listener.tap_io(|tcp| {
         let _ = tcp.set_nodelay(true);
     });
+    // On the signal, readiness and health go down at once (balancers stop
+    // sending), then the server stops accepting and drains.
+    let draining = {
+        let (state, health) = (Arc::clone(&state), health.clone());
+        async move {
+            shutdown.await;
+            state.ready.store(false, Ordering::SeqCst);
+            health
+                .set_not_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
+                .await;
+        }
+    };
     let served = axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown)
-        .await;
-    state.ready.store(false, Ordering::SeqCst);
-    health
-        .set_not_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
+        .with_graceful_shutdown(draining)
         .await;
     let st = Arc::clone(&state);
     let _ = tokio::task::spawn_blocking(move || st.pool.shutdown()).await;
