@@ -346,6 +346,15 @@ mod tests {
     }
 
     #[test]
+    fn the_kubernetes_config_loads() {
+        let text = include_str!("../../deploy/k8s/base/graspd.toml");
+        let c: ServiceConfig = toml::from_str(text).unwrap();
+        assert_eq!(c.listen, "0.0.0.0:50051");
+        let p = c.profiles().unwrap();
+        assert_eq!(p.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(), ["ur5"]);
+    }
+
+    #[test]
     fn environment_overrides_the_file() {
         let mut c = ServiceConfig::default();
         c.apply_env(|k| (k == "GRASPD_WORKERS").then(|| "3".to_string()))
