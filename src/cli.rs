@@ -42,6 +42,8 @@ enum Command {
     /// Load a running graspd as R robots would: open loop at a fixed rate
     /// (latency from each request's intended send time) or closed loop.
     Load {
+        /// Server address; several, comma-separated (or a name resolving to
+        /// several), are balanced over, UNAVAILABLE retried (3 times in all).
         #[arg(long, default_value = "127.0.0.1:50051")]
         addr: String,
         /// Robot ids, comma-separated (each a simulated robot with its own scene).
@@ -150,7 +152,9 @@ enum Command {
 
 #[derive(clap::Args)]
 struct CallArgs {
-    /// Server address: host:port or http://host:port.
+    /// Server address: host:port or http://host:port; several, separated by
+    /// commas (or a name resolving to several), are balanced over, and a
+    /// request refused as UNAVAILABLE is sent again (3 times in all).
     #[arg(long, default_value = "127.0.0.1:50051")]
     addr: String,
     /// Robot profile id.
@@ -793,16 +797,12 @@ fn run_call(args: CallArgs) -> Result<(), String> {
     }
     runtime()?.block_on(async move {
         let channel =
-            client::connect_channel(&args.addr, std::time::Duration::from_secs(5)).await?;
+            client::connect_replicas(&args.addr, std::time::Duration::from_secs(5)).await?;
         let mut c = proto::grasp_planner_client::GraspPlannerClient::new(channel)
             .max_decoding_message_size(64 << 20)
             .max_encoding_message_size(64 << 20);
-        let mut request = tonic::Request::new(req);
-        if let Some(t) = args.timeout_ms {
-            request.set_timeout(std::time::Duration::from_millis(t));
-        }
-        let resp = c
-            .plan(request)
+        let timeout = args.timeout_ms.map(std::time::Duration::from_millis);
+        let resp = client::plan_retrying(&mut c, &req, timeout)
             .await
             .map_err(|s| {
                 format!(
@@ -810,8 +810,7 @@ fn run_call(args: CallArgs) -> Result<(), String> {
                     s.code().description(),
                     s.message()
                 )
-            })?
-            .into_inner();
+            })?;
         print!("{}", summarize(&resp));
         Ok(())
     })

@@ -148,7 +148,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         rt.block_on(async {
             let mut v = Vec::new();
             for _ in &spec.robots {
-                let ch = crate::service::client::connect_channel(
+                let ch = crate::service::client::connect_replicas(
                     &addr,
                     std::time::Duration::from_secs(5),
                 )
@@ -170,7 +170,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
             let addr = addr.clone();
             async move {
                 match (&bodies[k], grpc.as_mut()) {
-                    (Wire::Grpc(req), Some(c)) => match c.plan((**req).clone()).await {
+                    (Wire::Grpc(req), Some(c)) => match client::plan_retrying(c, req, None).await {
                         Ok(_) => Ok(()),
                         Err(s) => Err(code_name(s.code()).to_string()),
                     },

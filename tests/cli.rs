@@ -528,3 +528,93 @@ fn ur5_client_sends_only_what_is_confirmed() {
     assert!(text.contains("done: grasped and lifted"), "{text}");
     assert_eq!(c.state().programs.len(), 1);
 }
+
+/// A `graspd serve` on a free port of 127.0.0.1, killed when dropped.
+struct Replica {
+    child: std::process::Child,
+    addr: String,
+}
+
+impl Replica {
+    fn start() -> Self {
+        use std::io::{BufRead, BufReader};
+        let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+            .args(["serve", "--listen", "127.0.0.1:0", "--workers", "1"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut first = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut first)
+            .unwrap();
+        let addr = first
+            .trim_end()
+            .strip_prefix("graspd listening on ")
+            .unwrap()
+            .to_string();
+        Self { child, addr }
+    }
+
+    fn completed(&self) -> u64 {
+        let (_, _, body) =
+            graspd::service::client::http_request(&self.addr, "GET", "/metrics", &[], b"").unwrap();
+        let text = String::from_utf8(body).unwrap();
+        text.lines()
+            .find_map(|l| l.strip_prefix("graspd_jobs_total{end=\"completed\"} "))
+            .unwrap()
+            .parse()
+            .unwrap()
+    }
+}
+
+impl Drop for Replica {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Client-side balancing: `--addr A,B` spreads `graspd load` over both
+/// replicas; with one of them gone the other answers everything; with
+/// none, the error names every address.
+#[test]
+fn several_addresses_are_balanced_over() {
+    let (a, b) = (Replica::start(), Replica::start());
+    let both = format!("{},{}", a.addr, b.addr);
+    let (ok, text, err) = graspd(&[
+        "load",
+        "--addr",
+        &both,
+        "--rate",
+        "20",
+        "--duration",
+        "2",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["ok"], v["requests"], "{text}");
+    let (na, nb) = (a.completed(), b.completed());
+    assert!(na >= 5 && nb >= 5, "a {na}, b {nb}: not spread");
+    let gone = {
+        let dead = Replica::start();
+        dead.addr.clone()
+    };
+    let (ok, text, err) = graspd(&[
+        "call",
+        "--addr",
+        &format!("{gone},{}", a.addr),
+        "--synthetic",
+        "bottle",
+    ]);
+    assert!(ok, "{err}");
+    assert!(text.starts_with("grasp: "), "{text}");
+    drop((a, b));
+    let (ok, _, err) = graspd(&["call", "--addr", &both, "--synthetic", "bottle"]);
+    assert!(!ok);
+    assert!(
+        err.contains("cannot reach any of the 2 graspd replicas"),
+        "{err}"
+    );
+}

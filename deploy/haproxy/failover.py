@@ -135,6 +135,25 @@ def main():
             sys.exit(f"{errors} requests failed: more than were in flight on the killed replica")
         if after == 0:
             sys.exit("the restarted replica got no requests")
+        # The same without a proxy: graspd load balancing over the three
+        # addresses itself, g3 killed and restarted.
+        direct = ",".join(f"127.0.0.1:{p}" for p in ports)
+        before = [completed(p) for p in ports]
+        result = {}
+        t = threading.Thread(target=lambda: result.update(load(direct, RATE, 12)))
+        t.start()
+        time.sleep(3)
+        replicas[2].kill()
+        replicas[2].wait()
+        time.sleep(4)
+        replicas[2] = start_replica(ports[2])
+        t.join()
+        errors = sum(result["errors"].values())
+        shares = [completed(p) - b for p, b in zip(ports[:2], before[:2])] + [completed(ports[2])]
+        print(f"client-side: {result['ok']}/{result['requests']} ok, {errors} failed {result['errors']};"
+              f" per replica {shares} (g3 killed at 3 s, restarted 4 s later)")
+        if errors > 5 or min(shares[:2]) == 0:
+            sys.exit("client-side balancing lost requests or did not spread")
         print("haproxy: all checks passed")
     finally:
         lb.terminate()

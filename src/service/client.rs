@@ -113,6 +113,101 @@ pub async fn connect_channel(
         .map_err(|e| describe_error(&host_port, &e))
 }
 
+/// A channel over every graspd replica `addr` names: addresses separated by
+/// commas, each HOST:PORT or http://HOST:PORT; a host that resolves to
+/// several addresses (a Kubernetes headless Service) counts each. One
+/// address: a plain channel ([`connect_channel`]). Several: tonic's
+/// balancer, which spreads requests over the replicas whose connections are
+/// ready, stops sending to one whose connection fails, and reconnects to it
+/// in the background. At least one replica must accept a connection within
+/// `connect_timeout`.
+pub async fn connect_replicas(
+    addr: &str,
+    connect_timeout: std::time::Duration,
+) -> Result<tonic::transport::Channel, String> {
+    let parts: Vec<&str> = addr
+        .split(',')
+        .map(str::trim)
+        .filter(|a| !a.is_empty())
+        .collect();
+    if parts.len() > 64 {
+        return Err(format!("--addr: {} addresses, at most 64", parts.len()));
+    }
+    let mut resolved = Vec::new();
+    for part in &parts {
+        let host_port = parse_address(part)?;
+        let found = tokio::time::timeout(connect_timeout, tokio::net::lookup_host(&host_port))
+            .await
+            .map_err(|_| {
+                format!(
+                    "--addr {part}: resolving took over {} ms",
+                    connect_timeout.as_millis()
+                )
+            })?
+            .map_err(|e| format!("--addr {part}: cannot resolve {host_port}: {e}"))?;
+        resolved.extend(found);
+    }
+    resolved.sort();
+    resolved.dedup();
+    match resolved.as_slice() {
+        [] => Err(format!("--addr {addr}: no address")),
+        // One replica: a plain channel, its errors in the name given.
+        [_] if parts.len() == 1 => connect_channel(parts[0], connect_timeout).await,
+        many => {
+            let mut reachable = false;
+            for a in many {
+                let tcp = tokio::time::timeout(connect_timeout, tokio::net::TcpStream::connect(a));
+                if matches!(tcp.await, Ok(Ok(_))) {
+                    reachable = true;
+                    break;
+                }
+            }
+            if !reachable {
+                return Err(format!(
+                    "cannot reach any of the {} graspd replicas at {addr} ({}): is graspd serve running there?",
+                    many.len(),
+                    many.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(", ")
+                ));
+            }
+            let endpoints = many.iter().map(|a| {
+                tonic::transport::Endpoint::from_shared(format!("http://{a}"))
+                    .expect("a socket address is a valid URI")
+                    .connect_timeout(connect_timeout)
+                    .tcp_nodelay(true)
+            });
+            Ok(tonic::transport::Channel::balance_list(endpoints))
+        }
+    }
+}
+
+/// How many times a request refused as UNAVAILABLE (a replica gone or
+/// draining) is sent in all; nothing else is retried.
+pub const UNAVAILABLE_ATTEMPTS: usize = 3;
+
+/// `Plan`, sent again (the balancer picks a replica anew) while the answer
+/// is UNAVAILABLE, [`UNAVAILABLE_ATTEMPTS`] times in all.
+pub async fn plan_retrying(
+    c: &mut proto::grasp_planner_client::GraspPlannerClient<tonic::transport::Channel>,
+    req: &proto::PlanRequest,
+    timeout: Option<std::time::Duration>,
+) -> Result<proto::PlanResponse, tonic::Status> {
+    let mut attempt = 1;
+    loop {
+        let mut r = tonic::Request::new(req.clone());
+        if let Some(t) = timeout {
+            r.set_timeout(t);
+        }
+        match c.plan(r).await {
+            Ok(resp) => return Ok(resp.into_inner()),
+            Err(s) if s.code() == tonic::Code::Unavailable && attempt < UNAVAILABLE_ATTEMPTS => {
+                attempt += 1;
+                tokio::time::sleep(std::time::Duration::from_millis(100 * attempt as u64)).await;
+            }
+            Err(s) => return Err(s),
+        }
+    }
+}
+
 /// The `grpc.health.v1` status of `service` ("" = the server as a whole)
 /// at `addr`, within `timeout`: `Ok(true)` when SERVING.
 pub async fn health_check(

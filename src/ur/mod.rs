@@ -57,7 +57,7 @@ impl Graspd {
     async fn dial(addr: &str, patience: Duration) -> Result<GrpcClient, String> {
         let until = std::time::Instant::now() + patience;
         loop {
-            match crate::service::client::connect_channel(addr, Duration::from_secs(2)).await {
+            match crate::service::client::connect_replicas(addr, Duration::from_secs(2)).await {
                 Ok(c) => return Ok(GrpcClient::new(c).max_encoding_message_size(64 << 20)),
                 Err(e) if e.starts_with("--addr") || std::time::Instant::now() > until => {
                     return Err(e)
@@ -104,13 +104,15 @@ impl Graspd {
         })
     }
 
-    /// One `Plan` call.
+    /// One `Plan` call (sent again while UNAVAILABLE: a replica gone).
     pub fn plan(&mut self, req: proto::PlanRequest) -> Result<proto::PlanResponse, String> {
-        let mut req = tonic::Request::new(req);
-        req.set_timeout(self.timeout);
+        let timeout = Some(self.timeout);
         self.rt
-            .block_on(self.client.plan(req))
-            .map(|r| r.into_inner())
+            .block_on(crate::service::client::plan_retrying(
+                &mut self.client,
+                &req,
+                timeout,
+            ))
             .map_err(|s| format!("graspd refused: {:?}: {}", s.code(), s.message()))
     }
 
