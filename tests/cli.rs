@@ -618,3 +618,87 @@ fn several_addresses_are_balanced_over() {
         "{err}"
     );
 }
+
+/// SIGTERM under load: every request the server admitted is answered (the
+/// client's successes equal the server's completed plans, none expired or
+/// abandoned), what came after is refused as UNAVAILABLE, and graspd exits
+/// 0 well within its drain timeout.
+#[test]
+fn sigterm_under_load_loses_no_admitted_request() {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--workers", "1"])
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .env("GRASPD_DRAIN_TIMEOUT_S", "10")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    let addr = first
+        .trim_end()
+        .strip_prefix("graspd listening on ")
+        .unwrap()
+        .to_string();
+    let log = child.stderr.take().unwrap();
+    let log = std::thread::spawn(move || {
+        BufReader::new(log)
+            .lines()
+            .map_while(Result::ok)
+            .collect::<Vec<String>>()
+    });
+    let load = {
+        let addr = addr.clone();
+        std::thread::spawn(move || {
+            graspd(&[
+                "load",
+                "--addr",
+                &addr,
+                "--rate",
+                "30",
+                "--duration",
+                "3",
+                "--json",
+            ])
+        })
+    };
+    std::thread::sleep(std::time::Duration::from_millis(1200));
+    let sent = std::time::Instant::now();
+    assert!(Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let status = child.wait().unwrap();
+    let took = sent.elapsed();
+    assert!(status.success(), "exit status {status:?}");
+    assert!(
+        took < std::time::Duration::from_secs(10),
+        "drained in {took:?}"
+    );
+    let (ok, text, err) = load.join().unwrap();
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let answered = v["ok"].as_u64().unwrap();
+    let errors = v["errors"].as_object().unwrap();
+    assert!(answered >= 10, "{text}");
+    assert!(
+        errors.keys().all(|k| k == "UNAVAILABLE"),
+        "only refusals after the signal: {text}"
+    );
+    let lines = log.join().unwrap();
+    let stopped = lines
+        .iter()
+        .find(|l| l.contains("graspd stopped"))
+        .unwrap_or_else(|| panic!("{lines:?}"));
+    assert!(
+        stopped.contains(&format!("completed={answered} "))
+            && stopped.contains("expired=0")
+            && stopped.contains("abandoned=0"),
+        "server: {stopped}; client answered {answered}"
+    );
+}

@@ -19,6 +19,9 @@ pub struct ServiceConfig {
     pub limits: LimitsConfig,
     /// Robot profiles. Empty: the built-in UR5 (`id = "ur5"`).
     pub robots: Vec<RobotConfig>,
+    /// After SIGTERM: how long admitted requests may take to be answered
+    /// before graspd exits anyway [s].
+    pub drain_timeout_s: f64,
     /// Testing only: a request whose `request_id` equals this panics inside
     /// the planner, to exercise panic isolation. Never set in production.
     pub fault_injection_panic_request_id: Option<String>,
@@ -31,6 +34,7 @@ impl Default for ServiceConfig {
             pool: PoolConfig::default(),
             limits: LimitsConfig::default(),
             robots: Vec::new(),
+            drain_timeout_s: 20.0,
             fault_injection_panic_request_id: None,
         }
     }
@@ -249,11 +253,23 @@ impl ServiceConfig {
         if let Some(v) = get("GRASPD_MAX_MESSAGE_BYTES") {
             self.limits.max_message_bytes = num("GRASPD_MAX_MESSAGE_BYTES", v)?;
         }
+        if let Some(v) = get("GRASPD_DRAIN_TIMEOUT_S") {
+            self.drain_timeout_s = v
+                .trim()
+                .parse()
+                .map_err(|_| format!("GRASPD_DRAIN_TIMEOUT_S: {v:?} is not a number of seconds"))?;
+        }
         Ok(())
     }
 
     /// Validates and loads every robot profile.
     pub fn profiles(&self) -> Result<Vec<RobotProfile>, String> {
+        if !(self.drain_timeout_s > 0.0 && self.drain_timeout_s <= 3600.0) {
+            return Err(format!(
+                "drain_timeout_s = {}: must be more than 0 and at most 3600 s",
+                self.drain_timeout_s
+            ));
+        }
         if self.pool.workers > 1024 {
             return Err(format!(
                 "pool.workers = {}: at most 1024",

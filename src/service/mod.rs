@@ -119,21 +119,42 @@ pub async fn run(
     });
     // On the signal, readiness and health go down at once (balancers stop
     // sending), then the server stops accepting and drains.
+    let signalled = Arc::new(tokio::sync::Notify::new());
     let draining = {
         let (state, health) = (Arc::clone(&state), health.clone());
+        let signalled = Arc::clone(&signalled);
         async move {
             shutdown.await;
             state.ready.store(false, Ordering::SeqCst);
             health
                 .set_not_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
                 .await;
+            signalled.notify_one();
         }
     };
-    let served = axum::serve(listener, app)
-        .with_graceful_shutdown(draining)
-        .await;
+    let drain = std::time::Duration::from_secs_f64(config.drain_timeout_s);
+    let served = axum::serve(listener, app).with_graceful_shutdown(draining);
+    // Admitted requests are answered; past the drain timeout graspd exits
+    // with whatever is still open.
+    let served = tokio::select! {
+        r = std::future::IntoFuture::into_future(served) => r,
+        _ = async {
+            signalled.notified().await;
+            tokio::time::sleep(drain).await;
+        } => {
+            tracing::warn!(drain_timeout_s = drain.as_secs_f64(), "drain timeout: exiting with requests still open");
+            Ok(())
+        }
+    };
     let st = Arc::clone(&state);
     let _ = tokio::task::spawn_blocking(move || st.pool.shutdown()).await;
-    tracing::info!("graspd stopped");
+    let s = state.pool.stats();
+    tracing::info!(
+        completed = s.completed,
+        expired = s.expired,
+        abandoned = s.abandoned,
+        panicked = s.panicked,
+        "graspd stopped"
+    );
     served.map_err(|e| format!("serve: {e}"))
 }
