@@ -50,6 +50,24 @@ pub enum CloudBody {
 }
 
 impl CloudBody {
+    /// The encoding's name, as the metrics label it.
+    pub fn encoding_name(&self) -> &'static str {
+        match self {
+            Self::Points { .. } => "point_cloud2",
+            Self::Quantized { .. } => "quantized",
+            Self::Depth { .. } => "depth",
+        }
+    }
+
+    /// The body's bytes as received (compressed).
+    pub fn data_len(&self) -> usize {
+        match self {
+            Self::Points { data, .. } | Self::Quantized { data, .. } | Self::Depth { data, .. } => {
+                data.len()
+            }
+        }
+    }
+
     /// Decompresses and decodes, within `limits`. CPU work: run on the pool.
     pub fn decode(&self, limits: &wire::Limits) -> Result<PointCloud, ServiceError> {
         Ok(match self {
@@ -422,6 +440,9 @@ pub async fn plan(
         return Err(ServiceError::DeadlineExceeded { stage: "arriving" });
     }
     let profile = state.robot(&req.robot_id)?;
+    state
+        .metrics
+        .received(req.cloud.encoding_name(), req.cloud.data_len());
     let limits = state.limits;
     let panic_id = state.panic_request_id.clone();
     let robot_id = req.robot_id.clone();
@@ -451,6 +472,16 @@ pub async fn plan(
         plan_ms: plan.diagnostics.total_ms,
         total_ms: start.elapsed().as_secs_f64() * 1e3,
     };
+    state.metrics.durations(
+        &robot_id,
+        plan.outcome.name(),
+        [
+            ("queue", timings.queue_ms),
+            ("decode", timings.decode_ms),
+            ("plan", timings.plan_ms),
+            ("total", timings.total_ms),
+        ],
+    );
     Ok(PlanReply {
         plan,
         robot_id,

@@ -27,9 +27,17 @@ impl GraspPlanner for GrpcService {
             .and_then(|v| v.to_str().ok())
             .and_then(parse_grpc_timeout)
             .map(|d| Instant::now() + d);
-        let req = PlanRequest::try_from(request.into_inner())?;
-        let reply = core::plan(&self.state, req, deadline).await?;
-        Ok(Response::new(proto::PlanResponse::from(&reply)))
+        let message = request.into_inner();
+        let robot = message.robot_id.clone();
+        let result = match PlanRequest::try_from(message) {
+            Ok(req) => core::plan(&self.state, req, deadline).await,
+            Err(e) => Err(e),
+        };
+        let code = result
+            .as_ref()
+            .map_or_else(|e| e.codes().0, |_| tonic::Code::Ok);
+        self.state.metrics.request(&robot, "grpc", code);
+        Ok(Response::new(proto::PlanResponse::from(&result?)))
     }
 
     async fn list_robots(

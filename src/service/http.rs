@@ -60,6 +60,21 @@ async fn plan(
     headers: HeaderMap,
     body: Bytes,
 ) -> Result<Response, ServiceError> {
+    let mut robot = String::new();
+    let result = plan_inner(&state, &headers, body, &mut robot).await;
+    let code = result
+        .as_ref()
+        .map_or_else(|e| e.codes().0, |_| tonic::Code::Ok);
+    state.metrics.request(&robot, "http", code);
+    result
+}
+
+async fn plan_inner(
+    state: &Arc<AppState>,
+    headers: &HeaderMap,
+    body: Bytes,
+    robot: &mut String,
+) -> Result<Response, ServiceError> {
     let deadline = match headers.get(TIMEOUT_HEADER) {
         None => None,
         Some(v) => {
@@ -73,7 +88,7 @@ async fn plan(
             Some(Instant::now() + Duration::from_millis(ms))
         }
     };
-    let message = if wants_protobuf(&headers, header::CONTENT_TYPE) {
+    let message = if wants_protobuf(headers, header::CONTENT_TYPE) {
         proto::PlanRequest::decode(body).map_err(|e| {
             ServiceError::invalid("body", format!("not a grasp.v1.PlanRequest: {e}"))
         })?
@@ -82,9 +97,10 @@ async fn plan(
             .map_err(|e| ServiceError::invalid("body", format!("JSON: {e}")))?;
         proto::PlanRequest::try_from(json)?
     };
+    robot.clone_from(&message.robot_id);
     let req = PlanRequest::try_from(message)?;
-    let reply = core::plan(&state, req, deadline).await?;
-    if wants_protobuf(&headers, header::ACCEPT) {
+    let reply = core::plan(state, req, deadline).await?;
+    if wants_protobuf(headers, header::ACCEPT) {
         let bytes = proto::PlanResponse::from(&reply).encode_to_vec();
         Ok(([(header::CONTENT_TYPE, PROTOBUF)], bytes).into_response())
     } else {
@@ -119,17 +135,8 @@ async fn ready(State(state): State<Arc<AppState>>) -> Response {
     }
 }
 
-/// Prometheus text exposition of the pool's gauges and counters.
+/// Prometheus text exposition ([`super::metrics`]).
 async fn metrics(State(state): State<Arc<AppState>>) -> Response {
-    let s = state.pool.stats();
-    let body = format!(
-        "# HELP graspd_workers Planner threads.\n# TYPE graspd_workers gauge\ngraspd_workers {}\n\
-         # HELP graspd_requests_waiting Requests waiting for a worker.\n# TYPE graspd_requests_waiting gauge\ngraspd_requests_waiting {}\n\
-         # HELP graspd_requests_running Requests being planned.\n# TYPE graspd_requests_running gauge\ngraspd_requests_running {}\n\
-         # HELP graspd_jobs_total Jobs by how they ended.\n# TYPE graspd_jobs_total counter\n\
-         graspd_jobs_total{{end=\"completed\"}} {}\ngraspd_jobs_total{{end=\"expired\"}} {}\n\
-         graspd_jobs_total{{end=\"abandoned\"}} {}\ngraspd_jobs_total{{end=\"panicked\"}} {}\n",
-        s.workers, s.waiting, s.running, s.completed, s.expired, s.abandoned, s.panicked
-    );
+    let body = state.metrics.render(&state.pool.stats());
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body).into_response()
 }

@@ -10,6 +10,7 @@ pub mod error;
 pub mod grpc;
 pub mod http;
 pub mod json;
+pub mod metrics;
 pub mod pool;
 
 use std::future::Future;
@@ -41,6 +42,7 @@ pub struct AppState {
     pub pool: pool::Pool<JobOutput>,
     pub limits: Limits,
     pub panic_request_id: Option<String>,
+    pub metrics: metrics::Metrics,
     ready: AtomicBool,
 }
 
@@ -67,7 +69,8 @@ pub async fn run(
     config: ServiceConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), String> {
-    let robots = config.profiles()?.into_iter().map(Arc::new).collect();
+    let robots: Vec<Arc<RobotProfile>> = config.profiles()?.into_iter().map(Arc::new).collect();
+    let robot_ids = robots.iter().map(|r| r.id.clone()).collect();
     let state = Arc::new(AppState {
         robots,
         pool: pool::Pool::start(pool::PoolLimits {
@@ -78,6 +81,7 @@ pub async fn run(
         }),
         limits: config.limits(),
         panic_request_id: config.fault_injection_panic_request_id.clone(),
+        metrics: metrics::Metrics::new(robot_ids),
         ready: AtomicBool::new(false),
     });
     let max_message = config.limits.max_message_bytes;
