@@ -21,6 +21,13 @@ struct Cli {
     command: Command,
 }
 
+/// How `serve` writes its log (to stderr).
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Plan a grasp on one cloud (a PCD/PLY file, or a built-in synthetic scene).
@@ -84,6 +91,9 @@ enum Command {
         /// Planner threads (0 = one per core).
         #[arg(long)]
         workers: Option<usize>,
+        /// Logs as text lines, or one JSON object a line.
+        #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+        log_format: LogFormat,
     },
     /// The reference UR5 client: joints over RTDE (or the simulator, or files),
     /// capture, Plan, next views by IK, the grasp as URScript (printed unless --execute).
@@ -239,7 +249,8 @@ pub fn main() -> ExitCode {
             config,
             listen,
             workers,
-        } => run_serve(config.as_deref(), listen, workers),
+            log_format,
+        } => run_serve(config.as_deref(), listen, workers, log_format),
         Command::Call(args) => run_call(args),
         Command::Health {
             addr,
@@ -635,16 +646,20 @@ fn run_report(dir: &Path, out: &Path, config: Option<&Path>) -> Result<(), Strin
     Ok(())
 }
 
-fn init_tracing() {
+fn init_tracing(format: LogFormat) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // Logs go to stderr, coloured only on a terminal.
-    let _ = tracing_subscriber::fmt()
+    let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_target(false)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
+        .with_writer(std::io::stderr);
+    let _ = match format {
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+        LogFormat::Text => builder
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .try_init(),
+    };
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime, String> {
@@ -682,8 +697,9 @@ fn run_serve(
     config: Option<&Path>,
     listen: Option<String>,
     workers: Option<usize>,
+    log_format: LogFormat,
 ) -> Result<(), String> {
-    init_tracing();
+    init_tracing(log_format);
     let mut config = crate::service::ServiceConfig::load(config)?;
     if let Some(l) = listen {
         config.listen = l;

@@ -702,3 +702,87 @@ fn sigterm_under_load_loses_no_admitted_request() {
         "server: {stopped}; client answered {answered}"
     );
 }
+
+/// `--log-format json`: one JSON object a line, one line per request with
+/// its id, robot, encoding, sizes, timings, outcome and code; the id is the
+/// caller's `x-request-id` when the message has none, and it comes back on
+/// the answer, refusals included.
+#[test]
+fn each_request_is_one_json_log_line_with_its_id() {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--workers",
+            "1",
+            "--log-format",
+            "json",
+        ])
+        .env("RUST_LOG", "info")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    let addr = first
+        .trim_end()
+        .strip_prefix("graspd listening on ")
+        .unwrap()
+        .to_string();
+    let (ok, _, err) = graspd(&["call", "--addr", &addr, "--synthetic", "bottle"]);
+    assert!(ok, "{err}");
+    let (status, headers, body) = graspd::service::client::http_request(
+        &addr,
+        "POST",
+        "/v1/plan",
+        &[
+            ("content-type", "application/json"),
+            ("x-request-id", "cell-3-frame-42"),
+        ],
+        br#"{"robot_id": "ur5"}"#,
+    )
+    .unwrap();
+    assert_eq!(status, 400, "{}", String::from_utf8_lossy(&body));
+    assert!(
+        headers
+            .iter()
+            .any(|(k, v)| k == "x-request-id" && v == "cell-3-frame-42"),
+        "{headers:?}"
+    );
+    assert!(Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let mut lines = Vec::new();
+    for line in BufReader::new(child.stderr.take().unwrap()).lines() {
+        lines.push(line.unwrap());
+    }
+    child.wait().unwrap();
+    let parsed: Vec<serde_json::Value> = lines
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let planned = parsed
+        .iter()
+        .find(|v| v["message"] == "plan")
+        .unwrap_or_else(|| panic!("{lines:?}"));
+    assert_eq!(planned["request_id"], "graspd-call");
+    assert_eq!(planned["robot"], "ur5");
+    assert_eq!(planned["transport"], "grpc");
+    assert_eq!(planned["outcome"], "grasp");
+    assert_eq!(planned["code"], "Ok");
+    assert!(planned["bytes"].as_u64().unwrap() > 1000);
+    assert!(planned["total_ms"].as_f64().unwrap() >= planned["plan_ms"].as_f64().unwrap());
+    let refused = parsed
+        .iter()
+        .find(|v| v["message"] == "plan refused")
+        .unwrap_or_else(|| panic!("{lines:?}"));
+    assert_eq!(refused["request_id"], "cell-3-frame-42");
+    assert_eq!(refused["code"], "InvalidArgument");
+}

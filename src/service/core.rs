@@ -386,6 +386,64 @@ impl TryFrom<proto::PlanRequest> for PlanRequest {
     }
 }
 
+/// The id a request is known by: the message's `request_id`, else the
+/// caller's `x-request-id` header (at most 256 characters, printable ASCII),
+/// else one made here.
+pub fn request_id(in_message: &str, header: Option<&str>) -> String {
+    if !in_message.is_empty() {
+        return in_message.to_string();
+    }
+    if let Some(h) = header.map(str::trim) {
+        if !h.is_empty() && h.len() <= 256 && h.bytes().all(|b| (0x21..0x7f).contains(&b)) {
+            return h.to_string();
+        }
+    }
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    format!("graspd-{:x}-{n}", std::process::id())
+}
+
+/// One line per request, after its answer: who, what, how long, how it ended.
+pub fn log_request(
+    transport: &str,
+    request_id: &str,
+    robot: &str,
+    cloud: Option<(&str, usize)>,
+    result: &Result<PlanReply, ServiceError>,
+) {
+    let (encoding, bytes) = cloud.unwrap_or(("", 0));
+    match result {
+        Ok(r) => tracing::info!(
+            target: "graspd::request",
+            request_id,
+            robot,
+            transport,
+            encoding,
+            bytes,
+            points = r.plan.diagnostics.points_input,
+            queue_ms = r.timings.queue_ms,
+            decode_ms = r.timings.decode_ms,
+            plan_ms = r.timings.plan_ms,
+            total_ms = r.timings.total_ms,
+            outcome = r.plan.outcome.name(),
+            code = "Ok",
+            "plan"
+        ),
+        Err(e) => tracing::info!(
+            target: "graspd::request",
+            request_id,
+            robot,
+            transport,
+            encoding,
+            bytes,
+            code = ?e.codes().0,
+            error = %e,
+            "plan refused"
+        ),
+    }
+}
+
 /// Where the server spent a request's time [ms].
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
 pub struct ServerTimings {

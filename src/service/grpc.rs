@@ -27,17 +27,44 @@ impl GraspPlanner for GrpcService {
             .and_then(|v| v.to_str().ok())
             .and_then(parse_grpc_timeout)
             .map(|d| Instant::now() + d);
-        let message = request.into_inner();
-        let robot = message.robot_id.clone();
+        let header = request
+            .metadata()
+            .get("x-request-id")
+            .and_then(|v| v.to_str().ok())
+            .map(String::from);
+        let mut message = request.into_inner();
+        message.request_id = core::request_id(&message.request_id, header.as_deref());
+        let (robot, id) = (message.robot_id.clone(), message.request_id.clone());
+        let mut cloud = None;
         let result = match PlanRequest::try_from(message) {
-            Ok(req) => core::plan(&self.state, req, deadline).await,
+            Ok(req) => {
+                cloud = Some((req.cloud.encoding_name(), req.cloud.data_len()));
+                core::plan(&self.state, req, deadline).await
+            }
             Err(e) => Err(e),
         };
         let code = result
             .as_ref()
             .map_or_else(|e| e.codes().0, |_| tonic::Code::Ok);
         self.state.metrics.request(&robot, "grpc", code);
-        Ok(Response::new(proto::PlanResponse::from(&result?)))
+        core::log_request("grpc", &id, &robot, cloud, &result);
+        let id_value = id.parse::<tonic::metadata::MetadataValue<_>>().ok();
+        match result {
+            Ok(reply) => {
+                let mut resp = Response::new(proto::PlanResponse::from(&reply));
+                if let Some(v) = id_value {
+                    resp.metadata_mut().insert("x-request-id", v);
+                }
+                Ok(resp)
+            }
+            Err(e) => {
+                let mut status = Status::from(e);
+                if let Some(v) = id_value {
+                    status.metadata_mut().insert("x-request-id", v);
+                }
+                Err(status)
+            }
+        }
     }
 
     async fn list_robots(

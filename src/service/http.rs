@@ -55,26 +55,50 @@ fn wants_protobuf(headers: &HeaderMap, name: header::HeaderName) -> bool {
         .is_some_and(|v| v.starts_with(PROTOBUF))
 }
 
-async fn plan(
-    State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
-    body: Bytes,
-) -> Result<Response, ServiceError> {
-    let mut robot = String::new();
-    let result = plan_inner(&state, &headers, body, &mut robot).await;
+async fn plan(State(state): State<Arc<AppState>>, headers: HeaderMap, body: Bytes) -> Response {
+    let mut seen = Seen::default();
+    let result = plan_inner(&state, &headers, body, &mut seen).await;
+    let id = seen
+        .id
+        .clone()
+        .unwrap_or_else(|| core::request_id("", header_str(&headers, "x-request-id")));
     let code = result
         .as_ref()
         .map_or_else(|e| e.codes().0, |_| tonic::Code::Ok);
-    state.metrics.request(&robot, "http", code);
-    result
+    state.metrics.request(&seen.robot, "http", code);
+    core::log_request("http", &id, &seen.robot, seen.cloud, &result);
+    let mut resp = match result {
+        Ok(reply) if wants_protobuf(&headers, header::ACCEPT) => {
+            let bytes = proto::PlanResponse::from(&reply).encode_to_vec();
+            ([(header::CONTENT_TYPE, PROTOBUF)], bytes).into_response()
+        }
+        Ok(reply) => axum::Json(reply).into_response(),
+        Err(e) => e.into_response(),
+    };
+    if let Ok(v) = axum::http::HeaderValue::from_str(&id) {
+        resp.headers_mut().insert("x-request-id", v);
+    }
+    resp
+}
+
+/// What the HTTP plan path learnt on the way, for the log and metrics.
+#[derive(Default)]
+struct Seen {
+    robot: String,
+    id: Option<String>,
+    cloud: Option<(&'static str, usize)>,
+}
+
+fn header_str<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
+    headers.get(name).and_then(|v| v.to_str().ok())
 }
 
 async fn plan_inner(
     state: &Arc<AppState>,
     headers: &HeaderMap,
     body: Bytes,
-    robot: &mut String,
-) -> Result<Response, ServiceError> {
+    seen: &mut Seen,
+) -> Result<core::PlanReply, ServiceError> {
     let deadline = match headers.get(TIMEOUT_HEADER) {
         None => None,
         Some(v) => {
@@ -88,7 +112,7 @@ async fn plan_inner(
             Some(Instant::now() + Duration::from_millis(ms))
         }
     };
-    let message = if wants_protobuf(headers, header::CONTENT_TYPE) {
+    let mut message = if wants_protobuf(headers, header::CONTENT_TYPE) {
         proto::PlanRequest::decode(body).map_err(|e| {
             ServiceError::invalid("body", format!("not a grasp.v1.PlanRequest: {e}"))
         })?
@@ -97,15 +121,12 @@ async fn plan_inner(
             .map_err(|e| ServiceError::invalid("body", format!("JSON: {e}")))?;
         proto::PlanRequest::try_from(json)?
     };
-    robot.clone_from(&message.robot_id);
+    message.request_id = core::request_id(&message.request_id, header_str(headers, "x-request-id"));
+    seen.robot.clone_from(&message.robot_id);
+    seen.id = Some(message.request_id.clone());
     let req = PlanRequest::try_from(message)?;
-    let reply = core::plan(state, req, deadline).await?;
-    if wants_protobuf(headers, header::ACCEPT) {
-        let bytes = proto::PlanResponse::from(&reply).encode_to_vec();
-        Ok(([(header::CONTENT_TYPE, PROTOBUF)], bytes).into_response())
-    } else {
-        Ok(axum::Json(reply).into_response())
-    }
+    seen.cloud = Some((req.cloud.encoding_name(), req.cloud.data_len()));
+    core::plan(state, req, deadline).await
 }
 
 async fn robots(State(state): State<Arc<AppState>>) -> Response {
