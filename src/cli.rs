@@ -940,6 +940,9 @@ fn run_load(
                 }),
                 camera_link: None,
                 planner: PlannerConfig::default(),
+                weight: 1,
+                rate_limit_per_s: None,
+                rate_burst: None,
             })
             .collect();
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();

@@ -291,6 +291,9 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
             }),
             camera_link: None,
             planner: graspd::planner::PlannerConfig::paper(),
+            weight: 1,
+            rate_limit_per_s: None,
+            rate_burst: None,
         }],
         ..ServiceConfig::default()
     };

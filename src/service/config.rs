@@ -140,6 +140,53 @@ pub struct RobotConfig {
     /// Planner overrides for this robot (gripper included).
     #[serde(default)]
     pub planner: PlannerConfig,
+    /// Its share of the pool under contention: jobs a turn of the
+    /// round-robin (1–100; 2 = twice the share of a robot with 1).
+    #[serde(default = "default_weight")]
+    pub weight: u32,
+    /// Requests a second it may send (token bucket); absent: no limit.
+    /// Past it: RESOURCE_EXHAUSTED / 429 with Retry-After.
+    #[serde(default)]
+    pub rate_limit_per_s: Option<f64>,
+    /// Burst the rate limit allows [requests]; default: one second's worth
+    /// (at least 1).
+    #[serde(default)]
+    pub rate_burst: Option<f64>,
+}
+
+fn default_weight() -> u32 {
+    1
+}
+
+impl RobotConfig {
+    /// Its share of the pool, validated; `index` names it in errors.
+    pub fn share(&self, index: usize) -> Result<super::pool::Share, String> {
+        let key = format!("robots[{index}]");
+        if !(1..=100).contains(&self.weight) {
+            return Err(format!("{key}.weight = {}: must be 1 to 100", self.weight));
+        }
+        if let Some(r) = self.rate_limit_per_s {
+            if !(r > 0.0 && r <= 100_000.0) {
+                return Err(format!(
+                    "{key}.rate_limit_per_s = {r}: must be more than 0 and at most 100000"
+                ));
+            }
+        }
+        let burst = self
+            .rate_burst
+            .unwrap_or_else(|| self.rate_limit_per_s.unwrap_or(1.0).max(1.0));
+        if !(1.0..=100_000.0).contains(&burst) {
+            return Err(format!("{key}.rate_burst = {burst}: must be 1 to 100000"));
+        }
+        if self.rate_burst.is_some() && self.rate_limit_per_s.is_none() {
+            return Err(format!("{key}.rate_burst: needs rate_limit_per_s"));
+        }
+        Ok(super::pool::Share {
+            weight: self.weight,
+            rate_per_s: self.rate_limit_per_s,
+            burst,
+        })
+    }
 }
 
 fn default_base() -> String {
@@ -262,8 +309,18 @@ impl ServiceConfig {
         Ok(())
     }
 
+    /// Every configured robot's share of the pool, by id.
+    pub fn shares(&self) -> Result<std::collections::HashMap<String, super::pool::Share>, String> {
+        self.robots
+            .iter()
+            .enumerate()
+            .map(|(k, r)| Ok((r.id.clone(), r.share(k)?)))
+            .collect()
+    }
+
     /// Validates and loads every robot profile.
     pub fn profiles(&self) -> Result<Vec<RobotProfile>, String> {
+        self.shares()?;
         if !(self.drain_timeout_s > 0.0 && self.drain_timeout_s <= 3600.0) {
             return Err(format!(
                 "drain_timeout_s = {}: must be more than 0 and at most 3600 s",
@@ -359,6 +416,34 @@ mod tests {
             ["ur5", "fixed-camera"]
         );
         assert!(p[1].chain.is_none());
+    }
+
+    #[test]
+    fn robot_shares_are_validated_by_field() {
+        let parse = |extra: &str| {
+            let text = format!(
+                "[[robots]]\nid = \"ur5\"\nurdf = \"builtin:ur5\"\nflange_from_sensor = {{ position = [0.0, 0.0, 0.1], orientation = [0.0, 0.0, 0.0, 1.0] }}\n{extra}"
+            );
+            toml::from_str::<ServiceConfig>(&text).unwrap().shares()
+        };
+        let s = parse("weight = 3\nrate_limit_per_s = 5.0\n").unwrap();
+        assert_eq!(
+            s["ur5"],
+            super::super::pool::Share {
+                weight: 3,
+                rate_per_s: Some(5.0),
+                burst: 5.0
+            }
+        );
+        assert!(parse("weight = 0\n")
+            .unwrap_err()
+            .contains("robots[0].weight = 0"));
+        assert!(parse("rate_limit_per_s = -1.0\n")
+            .unwrap_err()
+            .contains("robots[0].rate_limit_per_s"));
+        assert!(parse("rate_burst = 4.0\n")
+            .unwrap_err()
+            .contains("rate_burst: needs rate_limit_per_s"));
     }
 
     #[test]

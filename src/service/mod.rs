@@ -73,12 +73,15 @@ pub async fn run(
     let robot_ids = robots.iter().map(|r| r.id.clone()).collect();
     let state = Arc::new(AppState {
         robots,
-        pool: pool::Pool::start(pool::PoolLimits {
-            workers: config.workers(),
-            queue_capacity: config.pool.queue_capacity,
-            per_robot_limit: config.pool.per_robot_limit,
-            retry_after_s: config.pool.retry_after_s,
-        }),
+        pool: pool::Pool::start_with_shares(
+            pool::PoolLimits {
+                workers: config.workers(),
+                queue_capacity: config.pool.queue_capacity,
+                per_robot_limit: config.pool.per_robot_limit,
+                retry_after_s: config.pool.retry_after_s,
+            },
+            config.shares()?,
+        ),
         limits: config.limits(),
         panic_request_id: config.fault_injection_panic_request_id.clone(),
         metrics: metrics::Metrics::new(robot_ids),

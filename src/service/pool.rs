@@ -1,8 +1,10 @@
 //! The worker pool: planning runs on N dedicated threads, never on the async
 //! reactor. [`Pool::submit`] is the one place a request is admitted: it is
 //! refused at once when the waiting queue is full or the robot already has
-//! its share in flight. Waiting jobs sit in one queue per robot, served
-//! round-robin, so one robot cannot starve the others.
+//! its share in flight, or is over its rate limit (a token bucket). Waiting
+//! jobs sit in one queue per robot, served weighted round-robin (a robot of
+//! weight w takes up to w jobs a turn), so one robot cannot starve the
+//! others and a heavier one gets its multiple under contention.
 //!
 //! A job whose caller has gone (its receiver dropped) or whose deadline has
 //! passed is dropped without running when a worker reaches it. A panic in a
@@ -28,6 +30,26 @@ pub struct PoolLimits {
     pub retry_after_s: u32,
 }
 
+/// One robot's share of the pool.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Share {
+    /// Jobs a turn of the round-robin (1 = an equal share).
+    pub weight: u32,
+    /// Requests a second it may send, with bursts of `burst`; `None`: no limit.
+    pub rate_per_s: Option<f64>,
+    pub burst: f64,
+}
+
+impl Default for Share {
+    fn default() -> Self {
+        Self {
+            weight: 1,
+            rate_per_s: None,
+            burst: 1.0,
+        }
+    }
+}
+
 /// What a job returns, with how long it waited for a worker.
 pub struct Done<T> {
     pub value: T,
@@ -51,6 +73,10 @@ struct State<T> {
     waiting: usize,
     running: usize,
     per_robot: HashMap<String, usize>,
+    /// Jobs the robot at the front of `turn` has taken this turn.
+    taken: u32,
+    /// Token buckets: tokens and when they were counted.
+    buckets: HashMap<String, (f64, Instant)>,
     closing: bool,
     completed: u64,
     expired: u64,
@@ -62,6 +88,7 @@ struct Shared<T> {
     state: Mutex<State<T>>,
     wake: Condvar,
     limits: PoolLimits,
+    shares: HashMap<String, Share>,
 }
 
 impl<T> Shared<T> {
@@ -95,8 +122,13 @@ pub struct PoolStats {
 }
 
 impl<T: Send + 'static> Pool<T> {
-    /// Starts `limits.workers` threads.
+    /// Starts `limits.workers` threads, every robot with an equal share.
     pub fn start(limits: PoolLimits) -> Self {
+        Self::start_with_shares(limits, HashMap::new())
+    }
+
+    /// Starts `limits.workers` threads; robots not in `shares` get the default.
+    pub fn start_with_shares(limits: PoolLimits, shares: HashMap<String, Share>) -> Self {
         let shared = Arc::new(Shared {
             state: Mutex::new(State {
                 queues: HashMap::new(),
@@ -104,6 +136,8 @@ impl<T: Send + 'static> Pool<T> {
                 waiting: 0,
                 running: 0,
                 per_robot: HashMap::new(),
+                taken: 0,
+                buckets: HashMap::new(),
                 closing: false,
                 completed: 0,
                 expired: 0,
@@ -112,6 +146,7 @@ impl<T: Send + 'static> Pool<T> {
             }),
             wake: Condvar::new(),
             limits,
+            shares,
         });
         let threads = (0..limits.workers.max(1))
             .map(|k| {
@@ -162,6 +197,27 @@ impl<T: Send + 'static> Pool<T> {
                 ),
                 retry_after_s: limits.retry_after_s,
             });
+        }
+        let share = self.shared.shares.get(robot).copied().unwrap_or_default();
+        if let Some(rate) = share.rate_per_s {
+            let now = Instant::now();
+            let (tokens, at) = s
+                .buckets
+                .entry(robot.to_string())
+                .or_insert((share.burst, now));
+            *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * rate).min(share.burst);
+            *at = now;
+            if *tokens < 1.0 {
+                let due = (1.0 - *tokens) / rate;
+                return Err(ServiceError::Overloaded {
+                    what: format!(
+                        "robot {robot:?} is over its rate limit of {rate} requests/s (burst {}); the next is due in {due:.3} s",
+                        share.burst
+                    ),
+                    retry_after_s: due.ceil().max(1.0) as u32,
+                });
+            }
+            *tokens -= 1.0;
         }
         let (tx, rx) = oneshot::channel();
         let job = Job {
@@ -214,13 +270,20 @@ impl<T: Send + 'static> Drop for Pool<T> {
     }
 }
 
-fn next_job<T>(s: &mut State<T>) -> Option<Job<T>> {
+fn next_job<T>(s: &mut State<T>, shares: &HashMap<String, Share>) -> Option<Job<T>> {
     let robot = s.turn.pop_front()?;
     let queue = s.queues.get_mut(&robot)?;
     let job = queue.pop_front()?;
+    let weight = shares.get(&robot).map_or(1, |w| w.weight.max(1));
+    s.taken += 1;
     if queue.is_empty() {
         s.queues.remove(&robot);
+        s.taken = 0;
+    } else if s.taken < weight {
+        // Its turn goes on.
+        s.turn.push_front(robot);
     } else {
+        s.taken = 0;
         s.turn.push_back(robot);
     }
     s.waiting -= 1;
@@ -233,7 +296,7 @@ fn worker<T>(shared: &Shared<T>) {
         let job = {
             let mut s = shared.lock();
             loop {
-                if let Some(job) = next_job(&mut s) {
+                if let Some(job) = next_job(&mut s, &shared.shares) {
                     break job;
                 }
                 if s.closing {
@@ -439,5 +502,88 @@ mod tests {
             rx.blocking_recv().unwrap().unwrap();
         }
         assert_eq!(*order.lock().unwrap(), vec!["a", "b", "a", "b", "a", "a"]);
+    }
+
+    /// Weight 2 takes two jobs a turn: a, a, b, a, a, b, …
+    #[test]
+    fn a_heavier_robot_gets_its_multiple() {
+        let shares = HashMap::from([(
+            "a".to_string(),
+            Share {
+                weight: 2,
+                ..Share::default()
+            },
+        )]);
+        let pool: Pool<String> = Pool::start_with_shares(limits(1, 100, 100), shares);
+        let gate = Arc::new(std::sync::Barrier::new(2));
+        let g = Arc::clone(&gate);
+        let hold = pool
+            .submit("z", None, move || {
+                g.wait();
+                Ok("z".into())
+            })
+            .unwrap();
+        while pool.stats().running == 0 {
+            std::thread::yield_now();
+        }
+        let order = Arc::new(Mutex::new(Vec::new()));
+        let mut rxs = Vec::new();
+        for (robot, n) in [("a", 6), ("b", 4)] {
+            for _ in 0..n {
+                let o = Arc::clone(&order);
+                let name = robot.to_string();
+                rxs.push(
+                    pool.submit(robot, None, move || {
+                        o.lock().unwrap().push(name.clone());
+                        Ok(name)
+                    })
+                    .unwrap(),
+                );
+            }
+        }
+        gate.wait();
+        hold.blocking_recv().unwrap().unwrap();
+        for rx in rxs {
+            rx.blocking_recv().unwrap().unwrap();
+        }
+        assert_eq!(
+            *order.lock().unwrap(),
+            vec!["a", "a", "b", "a", "a", "b", "a", "a", "b", "b"]
+        );
+    }
+
+    /// A burst of 3 at 2 requests/s: three admitted, the fourth refused
+    /// with a Retry-After of 1 s; half a second later one more is admitted.
+    #[test]
+    fn a_rate_limit_refuses_past_the_burst_and_refills() {
+        let shares = HashMap::from([(
+            "a".to_string(),
+            Share {
+                weight: 1,
+                rate_per_s: Some(2.0),
+                burst: 3.0,
+            },
+        )]);
+        let pool: Pool<()> = Pool::start_with_shares(limits(2, 100, 100), shares);
+        let rxs: Vec<_> = (0..3)
+            .map(|_| pool.submit("a", None, || Ok(())).unwrap())
+            .collect();
+        match pool.submit("a", None, || Ok(())) {
+            Err(ServiceError::Overloaded {
+                what,
+                retry_after_s,
+            }) => {
+                assert!(what.contains("rate limit of 2 requests/s"), "{what}");
+                assert_eq!(retry_after_s, 1);
+            }
+            other => panic!("not refused: {:?}", other.map(|_| ())),
+        }
+        // Other robots are not limited by a's bucket.
+        pool.submit("b", None, || Ok(())).unwrap();
+        std::thread::sleep(Duration::from_millis(550));
+        pool.submit("a", None, || Ok(())).unwrap();
+        for rx in rxs {
+            rx.blocking_recv().unwrap().unwrap();
+        }
     }
 }
