@@ -68,6 +68,10 @@ enum Command {
         /// Open loop: total requests per second. Without it: closed loop.
         #[arg(long)]
         rate: Option<f64>,
+        /// Open loop with a rate per robot (req/s, comma-separated, in robot
+        /// order): one robot can flood while the others keep their pace.
+        #[arg(long, value_delimiter = ',')]
+        rates: Option<Vec<f64>>,
         /// Closed loop: concurrent callers.
         #[arg(long, default_value_t = 4)]
         concurrency: usize,
@@ -270,6 +274,7 @@ pub fn main() -> ExitCode {
             codec,
             http,
             rate,
+            rates,
             concurrency,
             duration,
             in_process,
@@ -281,7 +286,7 @@ pub fn main() -> ExitCode {
             encoding,
             &codec,
             http,
-            rate,
+            (rate, rates),
             concurrency,
             duration,
             in_process,
@@ -905,7 +910,7 @@ fn run_load(
     encoding: crate::service::client::Encoding,
     codec: &str,
     http: bool,
-    rate: Option<f64>,
+    (rate, rates): (Option<f64>, Option<Vec<f64>>),
     concurrency: usize,
     duration: f64,
     in_process: bool,
@@ -962,6 +967,7 @@ fn run_load(
         codec: parse_codec(codec)?,
         http,
         rate,
+        rates,
         concurrency,
         duration: std::time::Duration::from_secs_f64(duration),
     };

@@ -31,8 +31,21 @@ pub struct LoadSpec {
     /// `Some(rate)`: open loop at this many requests per second in total;
     /// `None`: closed loop with `concurrency` callers.
     pub rate: Option<f64>,
+    /// Open loop with a rate of its own per robot (requests per second, in
+    /// `robots` order); overrides `rate`.
+    pub rates: Option<Vec<f64>>,
     pub concurrency: usize,
     pub duration: Duration,
+}
+
+/// One robot's share of the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotReport {
+    pub robot: String,
+    pub ok: u64,
+    pub errors: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
 }
 
 /// What the run measured.
@@ -55,12 +68,16 @@ pub struct LoadReport {
     pub max_ms: f64,
     /// Cloud bytes per request on the wire.
     pub body_bytes: usize,
+    /// Each robot's answers and latencies.
+    pub per_robot: Vec<RobotReport>,
 }
 
 struct Tally {
     hist: Histogram<u64>,
     ok: u64,
     errors: BTreeMap<String, u64>,
+    /// Per robot: latencies of its answers, its errors.
+    robots: Vec<(Histogram<u64>, u64)>,
 }
 
 enum Wire {
@@ -131,10 +148,24 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         });
     }
     let bodies = Arc::new(bodies);
+    if let Some(r) = &spec.rates {
+        if r.len() != spec.robots.len() || r.iter().any(|x| !(*x > 0.0 && *x <= 100_000.0)) {
+            return Err(format!(
+                "--rates: one rate per robot ({} robots), each more than 0 and at most 100000 req/s",
+                spec.robots.len()
+            ));
+        }
+    }
+    let hist = || Histogram::new_with_bounds(1, 60_000_000, 3).map_err(|e| e.to_string());
     let tally = Arc::new(Mutex::new(Tally {
-        hist: Histogram::new_with_bounds(1, 60_000_000, 3).map_err(|e| e.to_string())?,
+        hist: hist()?,
         ok: 0,
         errors: BTreeMap::new(),
+        robots: spec
+            .robots
+            .iter()
+            .map(|_| hist().map(|h| (h, 0)))
+            .collect::<Result<_, _>>()?,
     }));
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -198,22 +229,64 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
             }
         }
     };
-    let record = |tally: &Arc<Mutex<Tally>>, r: Result<(), String>, latency: Duration| {
+    let record = |tally: &Arc<Mutex<Tally>>, k: usize, r: Result<(), String>, latency: Duration| {
         let mut t = tally.lock().unwrap_or_else(|e| e.into_inner());
         match r {
             Ok(()) => {
                 t.ok += 1;
-                let _ = t.hist.record((latency.as_micros() as u64).max(1));
+                let us = (latency.as_micros() as u64).max(1);
+                let _ = t.hist.record(us);
+                let _ = t.robots[k].0.record(us);
             }
-            Err(code) => *t.errors.entry(code).or_insert(0) += 1,
+            Err(code) => {
+                *t.errors.entry(code).or_insert(0) += 1;
+                t.robots[k].1 += 1;
+            }
         }
     };
     let started = Instant::now();
     let requests = rt.block_on(async {
         let mut tasks = Vec::new();
         let mut n: u64 = 0;
-        match spec.rate {
-            Some(rate) => {
+        match (&spec.rates, spec.rate) {
+            (Some(rates), _) => {
+                // One generator per robot, each at its own rate.
+                let sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
+                let mut gens = Vec::new();
+                for (k, rate) in rates.iter().enumerate() {
+                    let period = Duration::from_secs_f64(1.0 / rate);
+                    let (send, tally, sent) = (send.clone(), Arc::clone(&tally), Arc::clone(&sent));
+                    let grpc = clients.get(k).cloned();
+                    let duration = spec.duration;
+                    gens.push(tokio::spawn(async move {
+                        let mut inner = Vec::new();
+                        let mut i = 0u64;
+                        loop {
+                            let intended = started + period.mul_f64(i as f64);
+                            if intended.duration_since(started) >= duration {
+                                break;
+                            }
+                            tokio::time::sleep_until(intended.into()).await;
+                            let fut = send(k, grpc.clone());
+                            let tally = Arc::clone(&tally);
+                            inner.push(tokio::spawn(async move {
+                                let r = fut.await;
+                                record(&tally, k, r, intended.elapsed());
+                            }));
+                            i += 1;
+                        }
+                        sent.fetch_add(i, std::sync::atomic::Ordering::Relaxed);
+                        for t in inner {
+                            let _ = t.await;
+                        }
+                    }));
+                }
+                for g in gens {
+                    let _ = g.await;
+                }
+                n = sent.load(std::sync::atomic::Ordering::Relaxed);
+            }
+            (None, Some(rate)) => {
                 let period = Duration::from_secs_f64(1.0 / rate.max(1e-3));
                 loop {
                     let intended = started + period.mul_f64(n as f64);
@@ -227,12 +300,12 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
                     tasks.push(tokio::spawn(async move {
                         let r = fut.await;
                         // From the intended send time: queueing in the generator counts too.
-                        record(&tally, r, intended.elapsed());
+                        record(&tally, k, r, intended.elapsed());
                     }));
                     n += 1;
                 }
             }
-            None => {
+            (None, None) => {
                 let sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
                 for c in 0..spec.concurrency.max(1) {
                     let k = c % spec.robots.len();
@@ -245,7 +318,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
                         while Instant::now() < end {
                             let t = Instant::now();
                             let r = send(k, grpc.clone()).await;
-                            record(&tally, r, t.elapsed());
+                            record(&tally, k, r, t.elapsed());
                             sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         }
                     }));
@@ -265,9 +338,10 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
     let t = tally.lock().unwrap_or_else(|e| e.into_inner());
     let q = |p: f64| t.hist.value_at_quantile(p) as f64 / 1e3;
     Ok(LoadReport {
-        mode: match spec.rate {
-            Some(r) => format!("open loop at {r} req/s"),
-            None => format!("closed loop, {} callers", spec.concurrency.max(1)),
+        mode: match (&spec.rates, spec.rate) {
+            (Some(r), _) => format!("open loop at {r:?} req/s per robot"),
+            (None, Some(r)) => format!("open loop at {r} req/s"),
+            (None, None) => format!("closed loop, {} callers", spec.concurrency.max(1)),
         },
         robots: spec.robots.len(),
         encoding: format!("{} + {}", spec.encoding.as_str(), spec.codec),
@@ -287,6 +361,18 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         p999_ms: q(0.999),
         max_ms: t.hist.max() as f64 / 1e3,
         body_bytes,
+        per_robot: spec
+            .robots
+            .iter()
+            .zip(&t.robots)
+            .map(|(robot, (h, errors))| RobotReport {
+                robot: robot.clone(),
+                ok: h.len(),
+                errors: *errors,
+                p50_ms: h.value_at_quantile(0.5) as f64 / 1e3,
+                p99_ms: h.value_at_quantile(0.99) as f64 / 1e3,
+            })
+            .collect(),
     })
 }
 

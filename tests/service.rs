@@ -831,6 +831,7 @@ async fn a_robot_at_exactly_its_limit_is_never_refused() {
             codec: Codec::Zstd,
             http: false,
             rate: None,
+            rates: None,
             concurrency: callers,
             duration: Duration::from_millis(1500),
         };
