@@ -786,3 +786,42 @@ fn each_request_is_one_json_log_line_with_its_id() {
     assert_eq!(refused["request_id"], "cell-3-frame-42");
     assert_eq!(refused["code"], "InvalidArgument");
 }
+
+/// `graspd load --rates`: one open-loop rate per robot, a per-robot report;
+/// a count that does not match the robots is refused by name.
+#[test]
+fn load_takes_a_rate_per_robot() {
+    let (ok, text, err) = graspd(&[
+        "load",
+        "--in-process",
+        "--robot-count",
+        "2",
+        "--rates",
+        "20,5",
+        "--duration",
+        "1",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let per: Vec<u64> = v["per_robot"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["ok"].as_u64().unwrap() + r["errors"].as_u64().unwrap())
+        .collect();
+    assert_eq!(per, [20, 5], "{text}");
+    let (ok, _, err) = graspd(&[
+        "load",
+        "--in-process",
+        "--robot-count",
+        "2",
+        "--rates",
+        "20",
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("--rates: one rate per robot (2 robots)"),
+        "{err}"
+    );
+}
