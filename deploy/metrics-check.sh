@@ -12,21 +12,13 @@ if ! command -v promtool > /dev/null; then
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq prometheus > /dev/null
 fi
 work=$(mktemp -d)
-server=""
+. .ci/serve.sh
 cleanup() {
-  if [ -n "$server" ]; then kill "$server" 2>/dev/null || true; wait "$server" 2>/dev/null || true; fi
+  stop_serve
   rm -rf "$work"
 }
 trap cleanup EXIT
-"$graspd" serve --listen 127.0.0.1:0 --workers 1 > "$work/out" 2> /dev/null &
-server=$!
-addr=""
-for _ in $(seq 200); do
-  addr=$(sed -n 's/^graspd listening on //p' "$work/out")
-  [ -n "$addr" ] && break
-  sleep 0.05
-done
-[ -n "$addr" ] || { echo "graspd serve printed no address" >&2; exit 1; }
+start_serve "$graspd" "$work"
 "$graspd" call --addr "$addr" --synthetic bottle > /dev/null 2>&1
 "$graspd" call --addr "$addr" --synthetic can --http > /dev/null 2>&1
 "$graspd" call --addr "$addr" --synthetic can --robot no-such-robot > /dev/null 2>&1 || true

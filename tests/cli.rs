@@ -537,11 +537,19 @@ struct Replica {
 
 impl Replica {
     fn start() -> Self {
+        Self::spawn(&[], &[], std::process::Stdio::null())
+    }
+
+    /// `graspd serve --listen 127.0.0.1:0 --workers 1 EXTRA…` with `envs`
+    /// and its log (stderr) to `log`; returns once it printed its address.
+    fn spawn(extra: &[&str], envs: &[(&str, &str)], log: std::process::Stdio) -> Self {
         use std::io::{BufRead, BufReader};
         let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
             .args(["serve", "--listen", "127.0.0.1:0", "--workers", "1"])
+            .args(extra)
+            .envs(envs.iter().copied())
             .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::null())
+            .stderr(log)
             .spawn()
             .unwrap();
         let mut first = String::new();
@@ -626,24 +634,13 @@ fn several_addresses_are_balanced_over() {
 #[test]
 fn sigterm_under_load_loses_no_admitted_request() {
     use std::io::{BufRead, BufReader};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--workers", "1"])
-        .env("RUST_LOG", "info")
-        .env("NO_COLOR", "1")
-        .env("GRASPD_DRAIN_TIMEOUT_S", "10")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut first = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut first)
-        .unwrap();
-    let addr = first
-        .trim_end()
-        .strip_prefix("graspd listening on ")
-        .unwrap()
-        .to_string();
+    let envs = [
+        ("RUST_LOG", "info"),
+        ("NO_COLOR", "1"),
+        ("GRASPD_DRAIN_TIMEOUT_S", "10"),
+    ];
+    let mut server = Replica::spawn(&[], &envs, std::process::Stdio::piped());
+    let (addr, child) = (server.addr.clone(), &mut server.child);
     let log = child.stderr.take().unwrap();
     let log = std::thread::spawn(move || {
         BufReader::new(log)
@@ -710,30 +707,9 @@ fn sigterm_under_load_loses_no_admitted_request() {
 #[test]
 fn each_request_is_one_json_log_line_with_its_id() {
     use std::io::{BufRead, BufReader};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
-        .args([
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--workers",
-            "1",
-            "--log-format",
-            "json",
-        ])
-        .env("RUST_LOG", "info")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut first = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut first)
-        .unwrap();
-    let addr = first
-        .trim_end()
-        .strip_prefix("graspd listening on ")
-        .unwrap()
-        .to_string();
+    let log = std::process::Stdio::piped();
+    let mut server = Replica::spawn(&["--log-format", "json"], &[("RUST_LOG", "info")], log);
+    let (addr, child) = (server.addr.clone(), &mut server.child);
     let (ok, _, err) = graspd(&["call", "--addr", &addr, "--synthetic", "bottle"]);
     assert!(ok, "{err}");
     let (status, headers, body) = graspd::service::client::http_request(

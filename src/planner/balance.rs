@@ -471,10 +471,12 @@ fn place(
         opening_m,
     };
     let tip = tcp_z - g.finger_depth_m / 2.0;
-    // The pads must reach past where the sides are widest, or a round side
-    // meets only the fingertips' edge, at a slant.
+    // The pads must reach where the sides are widest, or a round side meets
+    // only the fingertips' edge, at a slant. (No margin past it: 5 mm cost
+    // lying cylinders, whose axis lies a finger depth down, 5 of 50 held
+    // bottles in the arm benchmark.)
     let reach = if config.approach.reach_contact {
-        silhouette.min(x.z_contact_m - CONTACT_REACH_M)
+        silhouette.min(x.z_contact_m)
     } else {
         silhouette
     };
@@ -493,11 +495,6 @@ fn place(
     let verdict = check_hand(&hand, obstacles, config);
     (hand, verdict)
 }
-
-/// How far past the sides' widest depth the fingertips must reach [m]: 0,
-/// the widest line itself (5 mm cost lying cylinders, whose axis lies a
-/// finger depth down, 5 of 50 held bottles in the arm benchmark).
-const CONTACT_REACH_M: f64 = 0.0;
 
 /// Axis-aligned box in the object frame.
 #[derive(Debug, Clone, Copy)]

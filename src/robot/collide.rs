@@ -548,54 +548,26 @@ mod tests {
         let mut mid = q0;
         mid[0] += 0.3;
         let tcp = chain.forward(&mid) * Point3::new(0.0, 0.0, 0.15);
-        let none = Obstacles::table(None);
-        check_moves(
-            &arm,
-            &chain,
-            &hand,
-            &q0,
-            &[Move::Joint(q1)],
-            &none,
-            0.01,
-            usize::MAX,
-        )
-        .unwrap();
+        let turn = |obstacles: &Obstacles, target_from: usize| {
+            let moves = [Move::Joint(q1)];
+            check_moves(
+                &arm,
+                &chain,
+                &hand,
+                &q0,
+                &moves,
+                obstacles,
+                0.01,
+                target_from,
+            )
+        };
+        turn(&Obstacles::table(None), usize::MAX).unwrap();
         let blocked = Obstacles::table(None).with_points([tcp], 0.01);
-        let err = check_moves(
-            &arm,
-            &chain,
-            &hand,
-            &q0,
-            &[Move::Joint(q1)],
-            &blocked,
-            0.01,
-            usize::MAX,
-        )
-        .unwrap_err();
+        let err = turn(&blocked, usize::MAX).unwrap_err();
         assert!(err.contains("of a point of the scene"), "{err}");
         let target = blocked.clone().with_target(tcp, tcp);
-        check_moves(
-            &arm,
-            &chain,
-            &hand,
-            &q0,
-            &[Move::Joint(q1)],
-            &target,
-            0.01,
-            0,
-        )
-        .unwrap();
-        let err = check_moves(
-            &arm,
-            &chain,
-            &hand,
-            &q0,
-            &[Move::Joint(q1)],
-            &target,
-            0.01,
-            1,
-        )
-        .unwrap_err();
+        turn(&target, 0).unwrap();
+        let err = turn(&target, 1).unwrap_err();
         assert!(err.contains("of a point of the scene"), "{err}");
     }
 }

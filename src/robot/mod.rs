@@ -181,8 +181,14 @@ impl Chain {
     }
 
     /// Walks the chain at `q`: `at_joint` sees `base_from_joint` of every
-    /// joint (before its own motion); returns `base_from_tip`.
-    fn walk(&self, q: &[f64], mut at_joint: impl FnMut(&Isometry3<f64>)) -> Isometry3<f64> {
+    /// joint before its own motion, `after_joint` the frame after it;
+    /// returns `base_from_tip`.
+    fn walk(
+        &self,
+        q: &[f64],
+        mut at_joint: impl FnMut(&Isometry3<f64>),
+        mut after_joint: impl FnMut(&Isometry3<f64>),
+    ) -> Isometry3<f64> {
         let mut t = self.prefix;
         let mut k = 0;
         for j in &self.joints {
@@ -199,6 +205,7 @@ impl Chain {
                     k += 1;
                 }
             }
+            after_joint(&t);
         }
         t
     }
@@ -206,40 +213,26 @@ impl Chain {
     /// Every joint's origin at `q` and then the tip, base frame, base to tip.
     pub fn origins(&self, q: &[f64]) -> Vec<nalgebra::Point3<f64>> {
         let mut out = Vec::with_capacity(self.joints.len() + 1);
-        let tip = self.walk(q, |t| {
-            out.push(nalgebra::Point3::from(t.translation.vector))
-        });
+        let tip = self.walk(
+            q,
+            |t| out.push(nalgebra::Point3::from(t.translation.vector)),
+            |_| {},
+        );
         out.push(nalgebra::Point3::from(tip.translation.vector));
         out
     }
 
     /// `base_from_tip` for positions in chain order (as from [`Chain::positions`]).
     pub fn forward(&self, q: &[f64]) -> Isometry3<f64> {
-        self.walk(q, |_| {})
+        self.walk(q, |_| {}, |_| {})
     }
 
     /// `base_from_frame` after each joint's motion, the chain's start first:
     /// entry `k` is the frame of links hanging after `k` joints.
     pub fn frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
         let mut out = Vec::with_capacity(self.joints.len() + 1);
-        let mut t = self.prefix;
-        out.push(t);
-        let mut k = 0;
-        for j in &self.joints {
-            t *= j.origin;
-            match j.motion {
-                Motion::Fixed => {}
-                Motion::Revolute { axis } => {
-                    t *= UnitQuaternion::from_axis_angle(&axis, q[k]);
-                    k += 1;
-                }
-                Motion::Prismatic { axis } => {
-                    t *= Translation3::from(axis.into_inner() * q[k]);
-                    k += 1;
-                }
-            }
-            out.push(t);
-        }
+        out.push(self.prefix);
+        self.walk(q, |_| {}, |t| out.push(*t));
         out
     }
 }

@@ -413,35 +413,29 @@ pub fn log_request(
     result: &Result<PlanReply, ServiceError>,
 ) {
     let (encoding, bytes) = cloud.unwrap_or(("", 0));
-    match result {
-        Ok(r) => tracing::info!(
-            target: "graspd::request",
-            request_id,
-            robot,
-            transport,
-            encoding,
-            bytes,
-            points = r.plan.diagnostics.points_input,
-            queue_ms = r.timings.queue_ms,
-            decode_ms = r.timings.decode_ms,
-            plan_ms = r.timings.plan_ms,
-            total_ms = r.timings.total_ms,
-            outcome = r.plan.outcome.name(),
-            code = "Ok",
-            "plan"
-        ),
-        Err(e) => tracing::info!(
-            target: "graspd::request",
-            request_id,
-            robot,
-            transport,
-            encoding,
-            bytes,
-            code = ?e.codes().0,
-            error = %e,
-            "plan refused"
-        ),
-    }
+    let reply = result.as_ref().ok();
+    let t = |f: fn(&ServerTimings) -> f64| reply.map(|r| f(&r.timings));
+    let (message, code, error) = match result {
+        Ok(_) => ("plan", tonic::Code::Ok, None),
+        Err(e) => ("plan refused", e.codes().0, Some(e.to_string())),
+    };
+    tracing::info!(
+        target: "graspd::request",
+        request_id,
+        robot,
+        transport,
+        encoding,
+        bytes,
+        points = reply.map(|r| r.plan.diagnostics.points_input),
+        queue_ms = t(|t| t.queue_ms),
+        decode_ms = t(|t| t.decode_ms),
+        plan_ms = t(|t| t.plan_ms),
+        total_ms = t(|t| t.total_ms),
+        outcome = reply.map(|r| r.plan.outcome.name()),
+        code = ?code,
+        error,
+        "{message}"
+    );
 }
 
 /// Where the server spent a request's time [ms].

@@ -467,9 +467,9 @@ mod tests {
         assert!(!ran.load(std::sync::atomic::Ordering::SeqCst));
     }
 
-    #[test]
-    fn round_robin_across_robots() {
-        let pool: Pool<String> = Pool::start(limits(1, 100, 100));
+    /// The order in which `pool` (one worker) runs `jobs` (robot, count),
+    /// all submitted while the worker is held by another job.
+    fn service_order(pool: &Pool<String>, jobs: &[(&str, usize)]) -> Vec<String> {
         let gate = Arc::new(std::sync::Barrier::new(2));
         let g = Arc::clone(&gate);
         let hold = pool
@@ -483,7 +483,7 @@ mod tests {
         }
         let order = Arc::new(Mutex::new(Vec::new()));
         let mut rxs = Vec::new();
-        for (robot, n) in [("a", 4), ("b", 2)] {
+        for &(robot, n) in jobs {
             for _ in 0..n {
                 let o = Arc::clone(&order);
                 let name = robot.to_string();
@@ -501,7 +501,15 @@ mod tests {
         for rx in rxs {
             rx.blocking_recv().unwrap().unwrap();
         }
-        assert_eq!(*order.lock().unwrap(), vec!["a", "b", "a", "b", "a", "a"]);
+        let order = order.lock().unwrap().clone();
+        order
+    }
+
+    #[test]
+    fn round_robin_across_robots() {
+        let pool: Pool<String> = Pool::start(limits(1, 100, 100));
+        let order = service_order(&pool, &[("a", 4), ("b", 2)]);
+        assert_eq!(order, vec!["a", "b", "a", "b", "a", "a"]);
     }
 
     /// Weight 2 takes two jobs a turn: a, a, b, a, a, b, …
@@ -515,39 +523,9 @@ mod tests {
             },
         )]);
         let pool: Pool<String> = Pool::start_with_shares(limits(1, 100, 100), shares);
-        let gate = Arc::new(std::sync::Barrier::new(2));
-        let g = Arc::clone(&gate);
-        let hold = pool
-            .submit("z", None, move || {
-                g.wait();
-                Ok("z".into())
-            })
-            .unwrap();
-        while pool.stats().running == 0 {
-            std::thread::yield_now();
-        }
-        let order = Arc::new(Mutex::new(Vec::new()));
-        let mut rxs = Vec::new();
-        for (robot, n) in [("a", 6), ("b", 4)] {
-            for _ in 0..n {
-                let o = Arc::clone(&order);
-                let name = robot.to_string();
-                rxs.push(
-                    pool.submit(robot, None, move || {
-                        o.lock().unwrap().push(name.clone());
-                        Ok(name)
-                    })
-                    .unwrap(),
-                );
-            }
-        }
-        gate.wait();
-        hold.blocking_recv().unwrap().unwrap();
-        for rx in rxs {
-            rx.blocking_recv().unwrap().unwrap();
-        }
+        let order = service_order(&pool, &[("a", 6), ("b", 4)]);
         assert_eq!(
-            *order.lock().unwrap(),
+            order,
             vec!["a", "a", "b", "a", "a", "b", "a", "a", "b", "b"]
         );
     }

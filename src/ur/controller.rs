@@ -364,14 +364,7 @@ fn put_output(p: &mut Vec<u8>, name: &str, a: &ArmState, t: f64, ur5: &RobotProf
             } else {
                 // Everything else reads as zero of its type: currents,
                 // forces, I/O, the output registers (no program sets them).
-                let zeros = match output_type(name) {
-                    Some("DOUBLE" | "UINT64") => 8,
-                    Some("VECTOR6D") => 48,
-                    Some("VECTOR3D") => 24,
-                    Some("VECTOR6INT32") => 24,
-                    Some("BOOL" | "UINT8") => 1,
-                    _ => 4,
-                };
+                let zeros = output_type(name).map_or(4, type_size);
                 p.extend(std::iter::repeat_n(0u8, zeros));
             }
         }
