@@ -245,6 +245,11 @@ pub enum Verdict {
     Cloud {
         points: usize,
     },
+    /// Where a pad first touches, the surface's normal is tilted from the
+    /// closing axis by more than `approach.max_contact_tilt_rad`.
+    ContactSlanted {
+        tilt_rad: f64,
+    },
 }
 
 /// A placed hand in the object frame.
@@ -263,6 +268,9 @@ pub struct Evaluated {
     pub xoz: Option<Xoz>,
     pub hand: Option<HandInObject>,
     pub verdict: Verdict,
+    /// The larger pad's contact tilt [rad] ([`contact_tilt`]; 0 where not
+    /// estimated).
+    pub contact_tilt_rad: f64,
 }
 
 /// The target as the sensor saw it: per direction from the sensor (bins
@@ -362,6 +370,7 @@ pub fn evaluate(
         xoz,
         hand: None,
         verdict,
+        contact_tilt_rad: 0.0,
     };
     if window.delta_rad > config.search.max_delta_rad {
         let delta_rad = window.delta_rad;
@@ -405,12 +414,132 @@ pub fn evaluate(
     } else {
         place(&window, &x, tight, obstacles, config)
     };
+    let mut contact_tilt_rad = 0.0;
+    let mut verdict = verdict;
+    if verdict == Verdict::Accepted && config.approach.contact_tilt {
+        contact_tilt_rad = contact_tilt(&hand, object, config).unwrap_or(0.0);
+        if contact_tilt_rad > config.approach.max_contact_tilt_rad {
+            verdict = Verdict::ContactSlanted {
+                tilt_rad: contact_tilt_rad,
+            };
+        }
+    }
     Evaluated {
         window,
         xoz: Some(x),
         hand: Some(hand),
         verdict,
+        contact_tilt_rad,
     }
+}
+
+/// How far a pad presses in past its first touch: the points within this
+/// of a side's outermost point under the pad are where it touches [m].
+const PAD_COMPLIANCE_M: f64 = 0.002;
+
+/// The larger of the two pads' contact tilts [rad]: the angle between the
+/// closing axis and the surface's normal where the pad first touches,
+/// `None` when neither side was seen under its pad.
+///
+/// Per side, the points under the pad (its width along Y, its length along
+/// Z, on that side of the TCP) give two profiles of how far out the side
+/// reaches: across the pad (per Y bin) and along it (per Z bin). The pad
+/// touches first where a profile is within [`PAD_COMPLIANCE_M`] of its
+/// outermost; the surface's slope there, over a 1 cm baseline, is the
+/// normal's tilt along that direction, and the flattest such bin counts
+/// (a pad pressing a patch holds where any part of it is square). A
+/// flared rim at the window's edge, a handle's flank, or a curve only the
+/// pads' edge reaches all show as a steep profile at the contact; a wall
+/// or a round side touched at its widest shows flat.
+pub fn contact_tilt(
+    hand: &HandInObject,
+    points: &[Point3<f64>],
+    config: &PlannerConfig,
+) -> Option<f64> {
+    let g = &config.gripper;
+    let step = config.search.row_step_m;
+    let [cx, cy, cz] = hand.tcp;
+    let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
+    let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
+    let mut worst: Option<f64> = None;
+    for side in [-1.0, 1.0] {
+        // Outward offset of each point under this pad.
+        let under: Vec<(f64, f64, f64)> = points
+            .iter()
+            .filter(|p| (p.y - cy).abs() <= hw && (p.z - cz).abs() <= hd)
+            .map(|p| (side * (p.x - cx), p.y - cy, p.z - cz))
+            .filter(|&(out, _, _)| out > 0.0 && out <= reach)
+            .collect();
+        if under.len() < 4 {
+            continue;
+        }
+        let along_y = flattest_contact_slope(&under, |q| q.1, hw, step);
+        let along_z = flattest_contact_slope(&under, |q| q.2, hd, step);
+        let (Some(sy), Some(sz)) = (along_y, along_z) else {
+            continue;
+        };
+        let tilt = sy.hypot(sz).atan();
+        worst = Some(worst.map_or(tilt, |w| w.max(tilt)));
+    }
+    worst
+}
+
+/// The least |slope| of the outward profile of `under` (per bin of `step`
+/// along `coord`, over ±`half`) among the bins within the pad's compliance
+/// of the outermost; 0 when only one bin has points.
+fn flattest_contact_slope(
+    under: &[(f64, f64, f64)],
+    coord: impl Fn(&(f64, f64, f64)) -> f64,
+    half: f64,
+    step: f64,
+) -> Option<f64> {
+    let n = ((2.0 * half / step).ceil() as usize).max(1);
+    // Per bin the second outermost point: one stray point is not a surface.
+    let mut first = vec![f64::NEG_INFINITY; n];
+    let mut profile = vec![f64::NEG_INFINITY; n];
+    for q in under {
+        let k = (((coord(q) + half) / step) as usize).min(n - 1);
+        if q.0 > first[k] {
+            profile[k] = first[k];
+            first[k] = q.0;
+        } else if q.0 > profile[k] {
+            profile[k] = q.0;
+        }
+    }
+    let top = profile.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !top.is_finite() {
+        return None;
+    }
+    let seen = |i: usize| profile[i].is_finite();
+    // The slope: a least-squares line over the seen bins within 1 cm
+    // either side. Next to a bin the sensor did not see, the side may go
+    // on further out there: no evidence of a slant.
+    let span = ((0.01 / step).round() as usize).max(1);
+    let slope = |k: usize| -> f64 {
+        if (k > 0 && !seen(k - 1)) || (k + 1 < n && !seen(k + 1)) {
+            return 0.0;
+        }
+        let near: Vec<(f64, f64)> = (k.saturating_sub(span)..(k + span + 1).min(n))
+            .filter(|&i| seen(i))
+            .map(|i| (i as f64 * step, profile[i]))
+            .collect();
+        if near.len() < 3 {
+            return 0.0;
+        }
+        let m = near.len() as f64;
+        let (mx, mv) = near
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(x, v)| (a + x / m, b + v / m));
+        let (sxv, sxx) = near.iter().fold((0.0, 0.0), |(a, b), &(x, v)| {
+            (a + (x - mx) * (v - mv), b + (x - mx) * (x - mx))
+        });
+        sxv / sxx
+    };
+    let flattest = (0..n)
+        .filter(|&k| profile[k] >= top - PAD_COMPLIANCE_M)
+        .map(|k| slope(k).abs())
+        .fold(f64::INFINITY, f64::min);
+    Some(if flattest.is_finite() { flattest } else { 0.0 })
 }
 
 /// Whether the points along the window's far side (the one facing away from
@@ -648,6 +777,72 @@ mod tests {
             }
         }
         pts
+    }
+
+    /// The two sides under a hand at the origin opened 0.1 m: points every
+    /// 2 mm over the pads (0.04 × 0.04 m), the right side's x given by `right`.
+    fn two_sides(right: impl Fn(f64, f64) -> Option<f64>) -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (y, z) = (-0.02 + 0.002 * i as f64, -0.02 + 0.002 * j as f64);
+                pts.push(Point3::new(-0.04, y, z));
+                if let Some(x) = right(y, z) {
+                    pts.push(Point3::new(x, y, z));
+                }
+            }
+        }
+        pts
+    }
+
+    const HAND: HandInObject = HandInObject {
+        tcp: [0.0, 0.0, 0.0],
+        opening_m: 0.1,
+    };
+
+    #[test]
+    fn walls_square_to_the_pads_touch_flat() {
+        let cfg = PlannerConfig::default();
+        let t = contact_tilt(&HAND, &two_sides(|_, _| Some(0.04)), &cfg).unwrap();
+        assert!(t < 0.05, "{t}");
+        // A round side the pads reach the widest line of: flat there too.
+        let round = two_sides(|_, z| Some(0.04 - z * z / 0.08));
+        let t = contact_tilt(&HAND, &round, &cfg).unwrap();
+        assert!(t < 0.15, "{t}");
+    }
+
+    #[test]
+    fn a_flared_rim_at_the_pads_edge_is_a_slanted_contact() {
+        let cfg = PlannerConfig::default();
+        // Past y = 0.012 the right side flares out at 63° (a mug's rim):
+        // the pad touches only the flare.
+        let rim = two_sides(|y, _| Some(0.04 + 2.0 * (y - 0.012).max(0.0)));
+        let t = contact_tilt(&HAND, &rim, &cfg).unwrap();
+        assert!(t > 0.7, "{t}");
+        // The same flare along the approach: a side that widens towards
+        // the palm (a handle's flank seen along the approach).
+        let flank = two_sides(|_, z| Some(0.04 + 2.0 * (z - 0.012).max(0.0)));
+        let t = contact_tilt(&HAND, &flank, &cfg).unwrap();
+        assert!(t > 0.7, "{t}");
+        // Rejected with the default limit, kept with the check off.
+        assert!(t > cfg.approach.max_contact_tilt_rad);
+    }
+
+    #[test]
+    fn unseen_or_stray_points_are_no_evidence_of_a_slant() {
+        let cfg = PlannerConfig::default();
+        // Seen only near the palm, still widening where the sensor stopped
+        // seeing it: the side may be widest, and square, out of sight.
+        let near_palm = two_sides(|_, z| (z > 0.008).then_some(0.04 - (z - 0.008)));
+        let t = contact_tilt(&HAND, &near_palm, &cfg).unwrap();
+        assert!(t < 0.05, "{t}");
+        // One stray point outside a flat wall is not a surface.
+        let mut pts = two_sides(|_, _| Some(0.04));
+        pts.push(Point3::new(0.047, 0.019, 0.0));
+        let t = contact_tilt(&HAND, &pts, &cfg).unwrap();
+        assert!(t < 0.05, "{t}");
+        // Nothing under either pad: no estimate.
+        assert!(contact_tilt(&HAND, &[Point3::new(0.0, 0.5, 0.0)], &cfg).is_none());
     }
 
     #[test]

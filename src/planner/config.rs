@@ -388,6 +388,21 @@ pub struct ApproachConfig {
     /// walls of things on a table are near vertical, so a sloping closing
     /// axis meets them at a slant [rad].
     pub level_weight_rad: f64,
+    /// Estimate the surface's slope where each pad first touches (the
+    /// points under the pad within the pad's compliance of its outermost
+    /// one, the side's profile across and along the pad) and reject a
+    /// window whose contact normal is tilted from the closing axis by more
+    /// than `max_contact_tilt_rad`: a mug's flared rim, its handle's flank,
+    /// a bottle's shoulder. Stages F and G fit lines to the whole window
+    /// and miss a step at its edge. The paper has no such check.
+    pub contact_tilt: bool,
+    /// The largest contact tilt accepted [rad]. 0.6 (34°) rather than the
+    /// friction cone's 0.46 at μ = 0.5: the estimate is coarse (5 mm bins,
+    /// a 2 cm fit), and at 0.4–0.5 it also refused held grasps of lying
+    /// bottles (`sim-bench --families all`, seeds 1–3, in docs/simulator.md).
+    pub max_contact_tilt_rad: f64,
+    /// Ranking: score per radian of contact tilt.
+    pub contact_tilt_weight: f64,
 }
 
 impl Default for ApproachConfig {
@@ -409,6 +424,9 @@ impl Default for ApproachConfig {
             tilt_weight_rad: 0.05,
             level_weight_rad: 0.3,
             lever_weight_rad_per_m: 10.0,
+            contact_tilt: true,
+            max_contact_tilt_rad: 0.6,
+            contact_tilt_weight: 0.0,
         }
     }
 }
@@ -434,6 +452,9 @@ impl ApproachConfig {
             tilt_weight_rad: 0.0,
             level_weight_rad: 0.0,
             lever_weight_rad_per_m: 0.0,
+            contact_tilt: false,
+            max_contact_tilt_rad: 0.6,
+            contact_tilt_weight: 0.0,
         }
     }
 }
@@ -624,6 +645,12 @@ impl PlannerConfig {
             1000.0,
         )?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
+        positive(
+            "approach.max_contact_tilt_rad",
+            a.max_contact_tilt_rad,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        non_negative("approach.contact_tilt_weight", a.contact_tilt_weight, 100.0)?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;

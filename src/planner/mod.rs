@@ -272,6 +272,7 @@ struct WindowCounts {
     table: usize,
     cloud: usize,
     occluded: usize,
+    contact_slanted: usize,
     accepted: usize,
 }
 
@@ -385,7 +386,8 @@ fn search_target(
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
                 + a.tilt_weight_rad * tilt
-                + a.level_weight_rad * slope;
+                + a.level_weight_rad * slope
+                + a.contact_tilt_weight * e.contact_tilt_rad;
             ranked.push((frames.len(), k, score));
         }
         d.frames_searched += 1;
@@ -488,6 +490,7 @@ fn search_frame(
                 c.colliding += 1
             }
             Verdict::Occluded { .. } => c.occluded += 1,
+            Verdict::ContactSlanted { .. } => c.contact_slanted += 1,
             Verdict::NoBoundary => c.colliding += 1,
         }
         out.evaluated.push(e);
@@ -590,6 +593,7 @@ fn frame_failure(f: &FrameSearch) -> String {
                 (c.not_parallel, "not parallel"),
                 (c.too_deep, "too deep"),
                 (c.occluded, "pad unseen"),
+                (c.contact_slanted, "contact slanted"),
             ] {
                 if n > 0 {
                     parts.push(format!("{n} {what}"));
@@ -900,7 +904,8 @@ fn summarize_rejections(evaluated: &[Evaluated]) -> String {
             | Verdict::Accepted
             | Verdict::XozFailed { .. }
             | Verdict::NotParallel { .. }
-            | Verdict::Slanted { .. } => {}
+            | Verdict::Slanted { .. }
+            | Verdict::ContactSlanted { .. } => {}
         }
     }
     format!("{table} into the table, {cloud} through other points, {short} with fingers too short, {none} without boundary points")
