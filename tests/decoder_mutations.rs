@@ -3,8 +3,7 @@
 //! protobufs in each encoding all the way through validation, decoding and
 //! planning; the shared PCD files; a PLY; RTDE packages; URScript. Each must
 //! answer `Ok` or an error, never panic; a panic names the case to replay.
-//! (A stand-in for coverage-guided fuzzing until that runs in CI: it needs a
-//! nightly toolchain, which this machine cannot fetch.)
+//! (Seeded and quick, beside the coverage-guided targets in `fuzz/`.)
 
 mod common;
 
