@@ -225,11 +225,7 @@ fn scene_picture(
         );
     }
     if let Some(g) = grasp {
-        let pose = Pose {
-            position: g.position,
-            orientation: g.orientation,
-        }
-        .to_isometry();
+        let pose = g.world_from_tcp();
         let x = pose.rotation * nalgebra::Vector3::x() * (g.opening_m / 2.0);
         let p = pose.translation.vector;
         let _ = writeln!(

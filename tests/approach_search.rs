@@ -3,7 +3,7 @@
 //! object beside one too wide for the gripper. Each case also runs the
 //! paper's configuration, to show what the extension changes.
 
-use graspd::planner::{plan, Outcome, PlannerConfig, Pose};
+use graspd::planner::{plan, Outcome, PlannerConfig};
 use graspd::sim::judge::judge;
 use graspd::sim::{look_at, Camera, Noise, Scene, Shape};
 use nalgebra::{Point3, Vector3};
@@ -50,12 +50,7 @@ fn a_two_centimetre_block_seen_from_45_degrees_is_grasped_from_above() {
         let Outcome::Grasp { grasp, .. } = &p.outcome else {
             panic!("yaw {yaw}: {} ({})", p.outcome.name(), p.reason);
         };
-        let approach = Pose {
-            position: grasp.position,
-            orientation: grasp.orientation,
-        }
-        .to_isometry()
-            * Vector3::z();
+        let approach = grasp.world_from_tcp() * Vector3::z();
         assert!(
             approach.z < -0.7,
             "yaw {yaw}: approach {approach} ({})",

@@ -42,13 +42,7 @@ fn expect_next_view(p: &Plan) -> &NextView {
 }
 
 fn hand_axes(g: &Grasp) -> [Vector3<f64>; 3] {
-    let r = Pose {
-        position: g.position,
-        orientation: g.orientation,
-    }
-    .to_isometry()
-    .rotation
-    .to_rotation_matrix();
+    let r = g.world_from_tcp().rotation.to_rotation_matrix();
     let m = r.matrix();
     [
         m.column(0).into_owned(),

@@ -434,7 +434,9 @@ pub fn evaluate(
 }
 
 /// How far a pad presses in past its first touch: the points within this
-/// of a side's outermost point under the pad are where it touches [m].
+/// of a side's outermost point under the pad are where it touches [m] (the
+/// judge's pad compliance; stage G's [`CONTACT_BAND_M`] is wider, as it
+/// also takes in noise along the depth).
 const PAD_COMPLIANCE_M: f64 = 0.002;
 
 /// The larger of the two pads' contact tilts [rad]: the angle between the
@@ -535,11 +537,12 @@ fn flattest_contact_slope(
         });
         sxv / sxx
     };
+    // The outermost bin is always among them, so the minimum is finite.
     let flattest = (0..n)
         .filter(|&k| profile[k] >= top - PAD_COMPLIANCE_M)
         .map(|k| slope(k).abs())
         .fold(f64::INFINITY, f64::min);
-    Some(if flattest.is_finite() { flattest } else { 0.0 })
+    Some(flattest)
 }
 
 /// Whether the points along the window's far side (the one facing away from

@@ -399,7 +399,7 @@ pub struct ApproachConfig {
     /// The largest contact tilt accepted [rad]. 0.6 (34°) rather than the
     /// friction cone's 0.46 at μ = 0.5: the estimate is coarse (5 mm bins,
     /// a 2 cm fit), and at 0.4–0.5 it also refused held grasps of lying
-    /// bottles (`sim-bench --families all`, seeds 1–3, in docs/simulator.md).
+    /// bottles (`sim-bench --families all`, seeds 1–3, in docs/planner.md).
     pub max_contact_tilt_rad: f64,
     /// Ranking: score per radian of contact tilt.
     pub contact_tilt_weight: f64,

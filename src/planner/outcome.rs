@@ -74,6 +74,17 @@ pub struct Grasp {
     pub window_y_m: [f64; 2],
 }
 
+impl Grasp {
+    /// The TCP pose (`position`, `orientation`) as an isometry, world frame.
+    pub fn world_from_tcp(&self) -> Isometry3<f64> {
+        Pose {
+            position: self.position,
+            orientation: self.orientation,
+        }
+        .to_isometry()
+    }
+}
+
 /// The next sensor pose to look from.
 #[derive(Debug, Clone, Serialize)]
 pub struct NextView {

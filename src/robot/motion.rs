@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Translation3};
 
 use super::collide::{self, ArmModel, Hand, Obstacles};
 use super::{IkOptions, RobotProfile};
-use crate::planner::{Grasp, Pose};
+use crate::planner::Grasp;
 
 /// One move of a path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,14 +105,7 @@ pub fn grasp_motion(
     turned: bool,
 ) -> Result<GraspMotion, String> {
     let world_from_pregrasp = half_turned(grasp.pre_grasp.to_isometry(), turned);
-    let world_from_tcp = half_turned(
-        Pose {
-            position: grasp.position,
-            orientation: grasp.orientation,
-        }
-        .to_isometry(),
-        turned,
-    );
+    let world_from_tcp = half_turned(grasp.world_from_tcp(), turned);
     // Straight up in the base frame: a world-side translation.
     let world_from_lifted = Translation3::new(0.0, 0.0, reach.lift_m) * world_from_tcp;
     let offset = reach.tcp_offset_m;

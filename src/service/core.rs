@@ -460,8 +460,10 @@ pub struct PlanReply {
     pub timings: ServerTimings,
 }
 
-/// Decode, locate the sensor, plan: everything CPU-bound, on a pool thread.
-fn work(
+/// Decode, locate the sensor, plan: everything CPU-bound, on a pool thread
+/// (and the request path `fuzz/` drives). `panic_id` is the fault
+/// injection's request id.
+pub fn work(
     profile: &RobotProfile,
     req: &PlanRequest,
     limits: &wire::Limits,

@@ -343,14 +343,6 @@ pub fn naive_grasp(
     })
 }
 
-fn grasp_iso(g: &Grasp) -> Isometry3<f64> {
-    Pose {
-        position: g.position,
-        orientation: g.orientation,
-    }
-    .to_isometry()
-}
-
 /// A failure in a few words, for the table's notes.
 fn failure_name(f: Failure) -> &'static str {
     match f {
@@ -434,6 +426,7 @@ pub fn run(
                         } else {
                             let why = j.failure.map_or("needs μ > 0.5", failure_name);
                             if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                                let hand = grasp.world_from_tcp().rotation;
                                 eprintln!(
                                     "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (min μ {:.2}, contacts {:.3} m apart, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
                                     yaw.to_degrees(),
@@ -442,8 +435,8 @@ pub fn run(
                                     j.min_mu,
                                     j.contact_width_m,
                                     Vector3::from(grasp.position) - target.coords,
-                                    grasp_iso(grasp).rotation * Vector3::x(),
-                                    grasp_iso(grasp).rotation * Vector3::z(),
+                                    hand * Vector3::x(),
+                                    hand * Vector3::z(),
                                     plan.object.as_ref().map(|o| o.extent_m),
                                     plan.reason
                                 );

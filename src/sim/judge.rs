@@ -21,7 +21,7 @@ use nalgebra::{Point3, Vector3};
 
 use super::scene::Scene;
 use crate::planner::config::GripperConfig;
-use crate::planner::{Grasp, Pose};
+use crate::planner::Grasp;
 
 /// GraspNet-1Billion's friction grid.
 pub const MU_GRID: [f64; 6] = [0.2, 0.4, 0.6, 0.8, 1.0, 1.2];
@@ -99,11 +99,7 @@ fn failed(failure: Failure) -> Judgement {
 
 /// Judges `grasp` (world frame) against `scene` for `gripper`.
 pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement {
-    let pose = Pose {
-        position: grasp.position,
-        orientation: grasp.orientation,
-    }
-    .to_isometry();
+    let pose = grasp.world_from_tcp();
     let r = pose.rotation;
     let (x, y, z) = (r * Vector3::x(), r * Vector3::y(), r * Vector3::z());
     let tcp = Point3::from(pose.translation.vector);
