@@ -24,7 +24,7 @@ use crate::planner::geom::SplitMix64;
 use crate::planner::{self, isolate, Grasp, Outcome, Pose};
 
 /// The families, in the order the table prints them.
-pub const FAMILIES: [&str; 8] = [
+pub const FAMILIES: [&str; 11] = [
     "blocks",
     "balls",
     "flat",
@@ -33,6 +33,9 @@ pub const FAMILIES: [&str; 8] = [
     "builtins",
     "ycb",
     "ycb_lying",
+    "mugs",
+    "toys",
+    "bricks",
 ];
 
 /// One family's figures.
@@ -101,6 +104,61 @@ fn pebble(rng: &mut SplitMix64, a: Vector3<f64>, bump: f64) -> Mesh {
             .sum();
         e * (1.0 + f)
     })
+}
+
+/// A hollow mug: a revolved wall `wall` thick around a cavity with a floor,
+/// outer radius `r` (tapering by `taper` to the rim), height `h`, and a
+/// C-shaped handle (a top bar, an outer post, a bottom bar) on its +x side.
+fn mug(r: f64, h: f64, wall: f64, taper: f64, handle: [f64; 3]) -> Mesh {
+    let floor = wall * 1.5;
+    let top = r + taper;
+    let body = Mesh::revolved(
+        &[(0.0, r), (h, top), (h, top - wall), (floor, r - wall)],
+        48,
+    );
+    let [reach, thick, span] = handle;
+    let bar = reach.min(0.012);
+    let z0 = h * 0.5 - span / 2.0;
+    let root = r - 0.003;
+    let cuboid = |x0: f64, x1: f64, za: f64, zb: f64| {
+        Mesh::cuboid(
+            Point3::new((x0 + x1) / 2.0, 0.0, (za + zb) / 2.0),
+            Vector3::new((x1 - x0) / 2.0, thick / 2.0, (zb - za) / 2.0),
+        )
+    };
+    body.merged(&cuboid(root, r + reach, z0 + span - bar / 1.5, z0 + span))
+        .merged(&cuboid(root, r + reach, z0, z0 + bar / 1.5))
+        .merged(&cuboid(r + reach - bar / 1.5, r + reach, z0, z0 + span))
+}
+
+/// A wedge (a triangular prism): a right triangle `a` × `c` in XZ, `b` deep
+/// along y — one face slanted.
+fn wedge(a: f64, b: f64, c: f64) -> Mesh {
+    let v = [
+        [0.0, 0.0, 0.0],
+        [a, 0.0, 0.0],
+        [0.0, 0.0, c],
+        [0.0, b, 0.0],
+        [a, b, 0.0],
+        [0.0, b, c],
+    ]
+    .map(|q| Point3::new(q[0], q[1], q[2]));
+    let quads = [[0, 1, 4, 3], [0, 3, 5, 2], [1, 2, 5, 4]];
+    let mut t: Vec<[u32; 3]> = vec![[0, 1, 2], [3, 4, 5]];
+    t.extend(
+        quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]),
+    );
+    // Convex: wind every face so that its normal points away from the centre.
+    let centre = v.iter().fold(Vector3::zeros(), |c, p| c + p.coords) / 6.0;
+    for f in &mut t {
+        let [a, b, c] = f.map(|i| v[i as usize].coords);
+        if (b - a).cross(&(c - a)).dot(&(a - centre)) < 0.0 {
+            f.swap(1, 2);
+        }
+    }
+    Mesh::new(v.to_vec(), t)
 }
 
 fn uniform(rng: &mut SplitMix64, lo: f64, hi: f64) -> f64 {
@@ -244,6 +302,125 @@ fn object(
                 .clone();
             let s = if family == "ycb_lying" { s.lying() } else { s };
             (s, format!("ycb #{}", k % ycb.len()))
+        }
+        "mugs" => {
+            let r = uniform(rng, 0.025, 0.042);
+            let h = uniform(rng, 0.06, 0.11);
+            let m = mug(
+                r,
+                h,
+                uniform(rng, 0.003, 0.006),
+                uniform(rng, -0.004, 0.004),
+                [
+                    uniform(rng, 0.018, 0.035),
+                    uniform(rng, 0.008, 0.015),
+                    h * uniform(rng, 0.45, 0.75),
+                ],
+            );
+            (
+                Shape::Mesh(Arc::new(m)),
+                format!("mug ⌀{:.0}×{:.0} mm", 2e3 * r, h * 1e3),
+            )
+        }
+        "toys" => {
+            // A teddy (body, head, ears, arms, legs) or a duck (body, head,
+            // beak), 4–11 cm: many lobes, deep concavities between them.
+            let s = uniform(rng, 0.7, 1.6);
+            let part = |rng: &mut SplitMix64, a: [f64; 3], at: [f64; 3]| {
+                let a = Vector3::from(a) * s;
+                let at = Vector3::from(at) * s;
+                pebble(rng, a, 0.1).mapped(move |p| p + at)
+            };
+            let (m, what) = if rng.below(2) == 0 {
+                let mut m = part(rng, [0.016, 0.013, 0.018], [0.0, 0.0, 0.0]);
+                m = m.merged(&part(rng, [0.012, 0.012, 0.012], [0.0, 0.0, 0.028]));
+                for side in [-1.0, 1.0] {
+                    m = m.merged(&part(
+                        rng,
+                        [0.004, 0.003, 0.004],
+                        [0.0, side * 0.009, 0.039],
+                    ));
+                    m = m.merged(&part(
+                        rng,
+                        [0.005, 0.012, 0.005],
+                        [0.0, side * 0.017, 0.006],
+                    ));
+                    m = m.merged(&part(
+                        rng,
+                        [0.008, 0.006, 0.006],
+                        [0.008, side * 0.009, -0.015],
+                    ));
+                }
+                (m, "teddy")
+            } else {
+                let mut m = part(rng, [0.022, 0.015, 0.012], [0.0, 0.0, 0.0]);
+                m = m.merged(&part(rng, [0.009, 0.009, 0.009], [0.014, 0.0, 0.015]));
+                m = m.merged(&part(rng, [0.007, 0.004, 0.002], [0.025, 0.0, 0.013]));
+                (m, "duck")
+            };
+            let m = if rng.below(4) == 0 {
+                maybe_lying(rng, m)
+            } else {
+                m
+            };
+            (Shape::Mesh(Arc::new(m)), format!("{what} ×{s:.2}"))
+        }
+        "bricks" => {
+            // Toy bricks: a studded brick, an L or T of two bars, a wedge.
+            // Nothing under 1 cm (the smallest): a unit of 10–16 mm.
+            let u = uniform(rng, 0.010, 0.016);
+            match rng.below(3) {
+                0 => {
+                    let (nx, ny) = (1 + rng.below(4), 1 + rng.below(2));
+                    let (x, y, z) = (nx as f64 * u, ny as f64 * u, u * uniform(rng, 1.0, 1.2));
+                    let mut m = Mesh::cuboid(
+                        Point3::new(0.0, 0.0, z / 2.0),
+                        Vector3::new(x / 2.0, y / 2.0, z / 2.0),
+                    );
+                    for i in 0..nx {
+                        for j in 0..ny {
+                            let (cx, cy) = (
+                                (i as f64 + 0.5) * u - x / 2.0,
+                                (j as f64 + 0.5) * u - y / 2.0,
+                            );
+                            let stud = Mesh::revolved(&[(z, 0.3 * u), (z + 0.18 * u, 0.3 * u)], 16);
+                            m = m.merged(&stud.mapped(|p| Point3::new(p.x + cx, p.y + cy, p.z)));
+                        }
+                    }
+                    (
+                        Shape::Mesh(Arc::new(maybe_lying(rng, m))),
+                        format!("brick {nx}×{ny} u {:.0} mm", u * 1e3),
+                    )
+                }
+                1 => {
+                    let (l, w, z) = (u * uniform(rng, 3.0, 5.0), u, u * uniform(rng, 0.8, 2.0));
+                    let bar = Mesh::cuboid(
+                        Point3::new(0.0, 0.0, z / 2.0),
+                        Vector3::new(l / 2.0, w / 2.0, z / 2.0),
+                    );
+                    let tee = rng.below(2) == 0;
+                    let at = if tee { 0.0 } else { l / 2.0 - w / 2.0 };
+                    let stem = Mesh::cuboid(
+                        Point3::new(at, l * 0.4 + w / 2.0, z / 2.0),
+                        Vector3::new(w / 2.0, l * 0.4, z / 2.0),
+                    );
+                    (
+                        Shape::Mesh(Arc::new(bar.merged(&stem))),
+                        format!("{} {:.0} mm", if tee { "T" } else { "L" }, l * 1e3),
+                    )
+                }
+                _ => {
+                    let (a, b, c) = (
+                        u * uniform(rng, 2.0, 4.0),
+                        u * uniform(rng, 1.5, 3.0),
+                        u * uniform(rng, 1.5, 3.0),
+                    );
+                    (
+                        Shape::Mesh(Arc::new(wedge(a, b, c))),
+                        format!("wedge {:.0}×{:.0}×{:.0} mm", a * 1e3, b * 1e3, c * 1e3),
+                    )
+                }
+            }
         }
         other => {
             return Err(format!(
@@ -426,6 +603,7 @@ pub fn run(
                         } else {
                             let why = j.failure.map_or("needs μ > 0.5", failure_name);
                             if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                                dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                                 let hand = grasp.world_from_tcp().rotation;
                                 eprintln!(
                                     "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (min μ {:.2}, contacts {:.3} m apart, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
@@ -462,6 +640,7 @@ pub fn run(
                     }
                     other => {
                         if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                            dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                             eprintln!(
                                 "{family} #{k} {label}: el {:.0}° d {distance:.2}, view {view}: {}: {}",
                                 elevation.to_degrees(),
@@ -479,6 +658,34 @@ pub fn run(
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// With `GRASPD_BENCH_DUMP=DIR` (beside `GRASPD_BENCH_DEBUG`), a failing
+/// view's cloud as `DIR/NAME.pcd` in the sensor frame, as a camera driver
+/// writes it, and the pose to plan it with: `graspd plan DIR/NAME.pcd
+/// --world-from-sensor $(cat DIR/NAME.pose) --svg …`.
+fn dump(name: &str, cloud: &PointCloud, world_from_sensor: &Isometry3<f64>) {
+    let Some(dir) = std::env::var_os("GRASPD_BENCH_DUMP") else {
+        return;
+    };
+    let mut out = format!(
+        "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {}\nHEIGHT {}\nPOINTS {}\nDATA ascii\n",
+        cloud.width,
+        cloud.height,
+        cloud.points.len()
+    );
+    for p in &cloud.points {
+        out.push_str(&format!("{} {} {}\n", p[0], p[1], p[2]));
+    }
+    let t = world_from_sensor.translation.vector;
+    let q = world_from_sensor.rotation;
+    let pose = format!("{},{},{},{},{},{},{}", t.x, t.y, t.z, q.i, q.j, q.k, q.w);
+    let dir = std::path::Path::new(&dir);
+    let written = std::fs::write(dir.join(format!("{name}.pcd")), out)
+        .and_then(|()| std::fs::write(dir.join(format!("{name}.pose")), pose));
+    if let Err(e) = written {
+        eprintln!("cannot dump {name} to {}: {e}", dir.display());
+    }
 }
 
 /// The per-family table, graspd beside the naive baseline.
@@ -511,4 +718,44 @@ pub fn table(rows: &[FamilyRow]) -> String {
         pct(b, e)
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mug_is_hollow_with_a_floor_and_a_handle_with_a_hole() {
+        let (r, h, wall) = (0.04, 0.09, 0.005);
+        let m = mug(r, h, wall, 0.0, [0.03, 0.01, 0.05]);
+        let down = -Vector3::z();
+        // Down the axis: through the opening to the floor, 1.5 walls up.
+        let (t, n) = m.cast(&Point3::new(0.0, 0.0, 0.2), &down).expect("floor");
+        assert!((0.2 - t - 1.5 * wall).abs() < 1e-9, "floor at {}", 0.2 - t);
+        assert!(n.z > 0.99);
+        // Down through the wall: its rim, at the top.
+        let (t, _) = m
+            .cast(&Point3::new(r - wall / 2.0, 0.0, 0.2), &down)
+            .expect("rim");
+        assert!((0.2 - t - h).abs() < 1e-9);
+        // Through the handle's hole, level: the post beyond it, not the bars.
+        let (t, _) = m
+            .cast(&Point3::new(r + 0.002, 0.0, h / 2.0), &Vector3::x())
+            .expect("post");
+        assert!(t > 0.015, "hit at {t}");
+        let (lo, hi) = m.bounds();
+        assert!((hi.x - (r + 0.03)).abs() < 1e-9 && (lo.x + r).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_wedge_has_half_a_boxs_volume_and_one_slanted_face() {
+        let m = wedge(0.04, 0.02, 0.03);
+        let (v, c) = m.volume_centroid().expect("closed");
+        assert!((v - 0.04 * 0.02 * 0.03 / 2.0).abs() < 1e-12);
+        assert!((c.x - 0.04 / 3.0).abs() < 1e-9 && (c.z - 0.01).abs() < 1e-9);
+        let (_, n) = m
+            .cast(&Point3::new(0.01, 0.01, 0.1), &-Vector3::z())
+            .expect("the slanted face");
+        assert!((n.z - 0.8).abs() < 1e-9, "normal {n:?}");
+    }
 }
