@@ -417,7 +417,8 @@ pub fn evaluate(
     let mut contact_tilt_rad = 0.0;
     let mut verdict = verdict;
     if verdict == Verdict::Accepted && config.approach.contact_tilt {
-        contact_tilt_rad = contact_tilt(&hand, object, config).unwrap_or(0.0);
+        let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
+        contact_tilt_rad = contact_tilt(&hand, object, table, config).unwrap_or(0.0);
         if contact_tilt_rad > config.approach.max_contact_tilt_rad {
             verdict = Verdict::ContactSlanted {
                 tilt_rad: contact_tilt_rad,
@@ -452,10 +453,17 @@ const PAD_COMPLIANCE_M: f64 = 0.002;
 /// (a pad pressing a patch holds where any part of it is square). A
 /// flared rim at the window's edge, a handle's flank, or a curve only the
 /// pads' edge reaches all show as a steep profile at the contact; a wall
-/// or a round side touched at its widest shows flat.
+/// or a round side touched at its widest shows flat. A bin the sensor did
+/// not see is no evidence of a slant — the side may reach further out
+/// there — except under the table or within stage A's table band over it
+/// (`table`: the object frame's place in the world and the table plane):
+/// there the object ends, or its points went with the table, so the slope
+/// seen above it holds down to the table (a wedge's thin edge reads
+/// slanted, a box's wall flat).
 pub fn contact_tilt(
     hand: &HandInObject,
     points: &[Point3<f64>],
+    table: Option<(&Isometry3<f64>, &Plane)>,
     config: &PlannerConfig,
 ) -> Option<f64> {
     let g = &config.gripper;
@@ -475,8 +483,17 @@ pub fn contact_tilt(
         if under.len() < 4 {
             continue;
         }
-        let along_y = flattest_contact_slope(&under, |q| q.1, hw, step);
-        let along_z = flattest_contact_slope(&under, |q| q.2, hd, step);
+        // Where a bin's middle, at the pad's face, lies under the table or
+        // in the band over it that stage A may have taken for table.
+        let band = config.isolate.ransac_threshold_m;
+        let pad_x = cx + side * hand.opening_m / 2.0;
+        let under_table = |y: f64, z: f64| {
+            table.is_some_and(|(world_from_object, plane)| {
+                plane.distance(&(world_from_object * Point3::new(pad_x, cy + y, cz + z))) < band
+            })
+        };
+        let along_y = flattest_contact_slope(&under, |q| q.1, hw, step, |y| under_table(y, 0.0));
+        let along_z = flattest_contact_slope(&under, |q| q.2, hd, step, |z| under_table(0.0, z));
         let (Some(sy), Some(sz)) = (along_y, along_z) else {
             continue;
         };
@@ -488,12 +505,14 @@ pub fn contact_tilt(
 
 /// The least |slope| of the outward profile of `under` (per bin of `step`
 /// along `coord`, over ±`half`) among the bins within the pad's compliance
-/// of the outermost; 0 when only one bin has points.
+/// of the outermost; 0 when only one bin has points. `closed(c)`: the bin
+/// around `coord` = c cannot hold the object (under the table).
 fn flattest_contact_slope(
     under: &[(f64, f64, f64)],
     coord: impl Fn(&(f64, f64, f64)) -> f64,
     half: f64,
     step: f64,
+    closed: impl Fn(f64) -> bool,
 ) -> Option<f64> {
     let n = ((2.0 * half / step).ceil() as usize).max(1);
     // Per bin the second outermost point: one stray point is not a surface.
@@ -513,19 +532,22 @@ fn flattest_contact_slope(
         return None;
     }
     let seen = |i: usize| profile[i].is_finite();
+    let unseen = |i: usize| !seen(i) && !closed((i as f64 + 0.5) * step - half);
     // The slope: a least-squares line over the seen bins within 1 cm
-    // either side. Next to a bin the sensor did not see, the side may go
-    // on further out there: no evidence of a slant.
+    // either side — two are enough (a wedge 2 cm tall shows two bins over
+    // the table band; a wall's two adjacent bins differ by noise, a slope
+    // ≤ 0.4). Next to a bin the sensor did not see, the side may go on
+    // further out there: no evidence of a slant.
     let span = ((0.01 / step).round() as usize).max(1);
     let slope = |k: usize| -> f64 {
-        if (k > 0 && !seen(k - 1)) || (k + 1 < n && !seen(k + 1)) {
+        if (k > 0 && unseen(k - 1)) || (k + 1 < n && unseen(k + 1)) {
             return 0.0;
         }
         let near: Vec<(f64, f64)> = (k.saturating_sub(span)..(k + span + 1).min(n))
             .filter(|&i| seen(i))
             .map(|i| (i as f64 * step, profile[i]))
             .collect();
-        if near.len() < 3 {
+        if near.len() < 2 {
             return 0.0;
         }
         let m = near.len() as f64;
@@ -806,11 +828,11 @@ mod tests {
     #[test]
     fn walls_square_to_the_pads_touch_flat() {
         let cfg = PlannerConfig::default();
-        let t = contact_tilt(&HAND, &two_sides(|_, _| Some(0.04)), &cfg).unwrap();
+        let t = contact_tilt(&HAND, &two_sides(|_, _| Some(0.04)), None, &cfg).unwrap();
         assert!(t < 0.05, "{t}");
         // A round side the pads reach the widest line of: flat there too.
         let round = two_sides(|_, z| Some(0.04 - z * z / 0.08));
-        let t = contact_tilt(&HAND, &round, &cfg).unwrap();
+        let t = contact_tilt(&HAND, &round, None, &cfg).unwrap();
         assert!(t < 0.15, "{t}");
     }
 
@@ -820,12 +842,12 @@ mod tests {
         // Past y = 0.012 the right side flares out at 63° (a mug's rim):
         // the pad touches only the flare.
         let rim = two_sides(|y, _| Some(0.04 + 2.0 * (y - 0.012).max(0.0)));
-        let t = contact_tilt(&HAND, &rim, &cfg).unwrap();
+        let t = contact_tilt(&HAND, &rim, None, &cfg).unwrap();
         assert!(t > 0.7, "{t}");
         // The same flare along the approach: a side that widens towards
         // the palm (a handle's flank seen along the approach).
         let flank = two_sides(|_, z| Some(0.04 + 2.0 * (z - 0.012).max(0.0)));
-        let t = contact_tilt(&HAND, &flank, &cfg).unwrap();
+        let t = contact_tilt(&HAND, &flank, None, &cfg).unwrap();
         assert!(t > 0.7, "{t}");
         // Rejected with the default limit, kept with the check off.
         assert!(t > cfg.approach.max_contact_tilt_rad);
@@ -837,15 +859,37 @@ mod tests {
         // Seen only near the palm, still widening where the sensor stopped
         // seeing it: the side may be widest, and square, out of sight.
         let near_palm = two_sides(|_, z| (z > 0.008).then_some(0.04 - (z - 0.008)));
-        let t = contact_tilt(&HAND, &near_palm, &cfg).unwrap();
+        let t = contact_tilt(&HAND, &near_palm, None, &cfg).unwrap();
         assert!(t < 0.05, "{t}");
         // One stray point outside a flat wall is not a surface.
         let mut pts = two_sides(|_, _| Some(0.04));
         pts.push(Point3::new(0.047, 0.019, 0.0));
-        let t = contact_tilt(&HAND, &pts, &cfg).unwrap();
+        let t = contact_tilt(&HAND, &pts, None, &cfg).unwrap();
         assert!(t < 0.05, "{t}");
         // Nothing under either pad: no estimate.
-        assert!(contact_tilt(&HAND, &[Point3::new(0.0, 0.5, 0.0)], &cfg).is_none());
+        assert!(contact_tilt(&HAND, &[Point3::new(0.0, 0.5, 0.0)], None, &cfg).is_none());
+    }
+
+    #[test]
+    fn a_face_slanting_out_to_the_table_is_a_slanted_contact() {
+        let cfg = PlannerConfig::default();
+        // The side above widens towards the table, as a wedge's slanted face
+        // does; below z = 0.008 stage A took its points for table. With no
+        // table known that is a side seen only near the palm (flat, above);
+        // with the table 1 cm under the lowest points, the slope seen holds
+        // down to it.
+        let wedge = two_sides(|_, z| (z > 0.008).then_some(0.04 - (z - 0.008)));
+        let table = Plane {
+            normal: Vector3::z_axis(),
+            offset: -0.002,
+        };
+        let at = Isometry3::identity();
+        let t = contact_tilt(&HAND, &wedge, Some((&at, &table)), &cfg).unwrap();
+        assert!(t > cfg.approach.max_contact_tilt_rad, "{t}");
+        // A wall seen over the same band stays square.
+        let wall = two_sides(|_, z| (z > 0.008).then_some(0.04));
+        let t = contact_tilt(&HAND, &wall, Some((&at, &table)), &cfg).unwrap();
+        assert!(t < 0.05, "{t}");
     }
 
     #[test]
