@@ -22,7 +22,7 @@ use std::ops::Range;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::config::PlannerConfig;
-use super::contour::Contour;
+use super::contour::{Contour, Row};
 use super::geom::{Plane, SideLine};
 use super::zone::Zone;
 
@@ -75,11 +75,10 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
             if measured.len() < 3 {
                 continue;
             }
-            let ys: Vec<f64> = measured.iter().map(|r| r.y).collect();
-            let ls: Vec<f64> = measured.iter().map(|r| r.left).collect();
-            let rs: Vec<f64> = measured.iter().map(|r| r.right).collect();
-            let (Some(left), Some(right)) = (SideLine::fit(&ys, &ls), SideLine::fit(&ys, &rs))
-            else {
+            let (Some(left), Some(right)) = (
+                side_line(&measured, false, config),
+                side_line(&measured, true, config),
+            ) else {
                 continue;
             };
             let delta_rad = (left.angle_rad() - right.angle_rad()).abs();
@@ -108,6 +107,37 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
             .then(a.rows.start.cmp(&b.rows.start))
     });
     out
+}
+
+/// One side's line over `rows` (x regressed on y; the +X side when
+/// `right`): with `search.contact_rows`, over the rows within
+/// `search.contact_band_m` of the side's outermost when they span at least
+/// `search.contact_min_span_m` along Y (a duck's beak and tail tips do not,
+/// a T's bar does).
+fn side_line(rows: &[&Row], right: bool, config: &PlannerConfig) -> Option<SideLine> {
+    let x = |r: &Row| if right { r.right } else { r.left };
+    let outward = |r: &Row| if right { r.right } else { -r.left };
+    let fit = |rows: &[&Row]| {
+        let ys: Vec<f64> = rows.iter().map(|r| r.y).collect();
+        let xs: Vec<f64> = rows.iter().map(|r| x(r)).collect();
+        SideLine::fit(&ys, &xs)
+    };
+    if config.search.contact_rows {
+        let top = rows
+            .iter()
+            .map(|r| outward(r))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let touching: Vec<&Row> = rows
+            .iter()
+            .copied()
+            .filter(|r| outward(r) >= top - config.search.contact_band_m)
+            .collect();
+        let span = touching.last().map_or(0.0, |l| l.y) - touching.first().map_or(0.0, |f| f.y);
+        if touching.len() >= 2 && span >= config.search.contact_min_span_m - 1e-9 {
+            return fit(&touching);
+        }
+    }
+    fit(rows)
 }
 
 /// Stage G's figures for one window.
@@ -890,6 +920,41 @@ mod tests {
         let wall = two_sides(|_, z| (z > 0.008).then_some(0.04));
         let t = contact_tilt(&HAND, &wall, Some((&at, &table)), &cfg).unwrap();
         assert!(t < 0.05, "{t}");
+    }
+
+    /// A T from above: a bar 0.06 m long and 0.02 m thick (y ∈ [0, 0.02])
+    /// on a stem 0.016 m thick, points every millimetre.
+    fn tee_points() -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for i in 0..=60 {
+            for j in 0..=60 {
+                let (x, y) = (-0.03 + 0.001 * i as f64, -0.04 + 0.001 * j as f64);
+                if y >= 0.0 || x.abs() <= 0.008 {
+                    pts.push(Point3::new(x, y, 0.0));
+                }
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn the_pads_touch_a_tees_bar_not_its_stem() {
+        let pts = tee_points();
+        let c = contour(&pts, 0.005).unwrap();
+        let z = graspable_zone(&c, 0.005, 0.09);
+        // The window over the bar and the stem's top.
+        let at = |w: &[Window]| {
+            w.iter()
+                .find(|w| (w.y_center_m - 0.0).abs() < 1e-6)
+                .map(|w| w.delta_rad)
+                .expect("a window centred at y = 0")
+        };
+        let cfg = PlannerConfig::default();
+        let touching = at(&windows(&c, &z, &cfg));
+        assert!(touching < 0.05, "{touching}");
+        let paper = PlannerConfig::paper();
+        let all_rows = at(&windows(&c, &z, &paper));
+        assert!(all_rows > cfg.search.max_delta_rad, "{all_rows}");
     }
 
     #[test]

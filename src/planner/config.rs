@@ -40,6 +40,7 @@ impl PlannerConfig {
         c.search.max_slant_rad = std::f64::consts::FRAC_PI_2;
         c.search.slant_weight = 0.0;
         c.search.xoz_common_band = false;
+        c.search.contact_rows = false;
         c.target.candidates = 1;
         c
     }
@@ -226,6 +227,17 @@ pub struct SearchConfig {
     /// from above) does not fail a grasp on parallel walls; the paper takes
     /// each side's mean over all its boundary points.
     pub xoz_common_band: bool,
+    /// Stage F fits each side's line over the window's rows the pad
+    /// touches — those within `contact_band_m` of the side's outermost —
+    /// rather than over all of them: a rigid pad meets a T's bar and not its
+    /// stem, a ball at its equator. The paper fits every row.
+    pub contact_rows: bool,
+    /// How far inside a side's outermost row a row still touches the pad
+    /// [m]: the pad's give and the sensor's noise.
+    pub contact_band_m: f64,
+    /// The touching rows are fitted only when they span this much along Y
+    /// [m]; else every row is (two tips touching are not two faces).
+    pub contact_min_span_m: f64,
 }
 
 impl Default for SearchConfig {
@@ -242,6 +254,9 @@ impl Default for SearchConfig {
             slant_weight: 1.0,
             short_runs: true,
             xoz_common_band: true,
+            contact_rows: true,
+            contact_band_m: 0.004,
+            contact_min_span_m: 0.015,
         }
     }
 }
@@ -612,6 +627,8 @@ impl PlannerConfig {
             std::f64::consts::FRAC_PI_2,
         )?;
         non_negative("search.slant_weight", r.slant_weight, 100.0)?;
+        non_negative("search.contact_band_m", r.contact_band_m, 0.1)?;
+        non_negative("search.contact_min_span_m", r.contact_min_span_m, 1.0)?;
         if r.row_step_m * 2.0 > g.hand_width_m {
             return Err(ConfigError::OutOfRange {
                 key: "search.row_step_m",
