@@ -208,13 +208,31 @@ fn the_whole_loop_grasps_a_bottle_through_a_real_server() {
     assert_eq!(session.stop, None, "{:?}", session.log);
     assert!(session.grasped);
     assert_eq!(session.views.len(), 1);
-    let Some(Outcome::Grasp { grasp: best, .. }) = session.answer.as_ref().map(|a| &a.outcome)
+    let Some(Outcome::Grasp {
+        grasp: best,
+        alternatives,
+    }) = session.answer.as_ref().map(|a| &a.outcome)
     else {
         panic!("no grasp: {:?}", session.log)
     };
-    // The bottle's best grasp is executable: it is the one carried out.
+    // The grasp carried out is the planner's best, or — saying so — the
+    // first alternative the arm can execute (the planner knows no arm).
     let grasp = session.grasp.as_ref().unwrap();
-    assert_eq!(grasp.position, best.position);
+    if grasp.position != best.position {
+        assert!(
+            alternatives.iter().any(|a| a.position == grasp.position),
+            "{:?}",
+            session.log
+        );
+        assert!(
+            session
+                .log
+                .iter()
+                .any(|l| l.contains("(the arm cannot carry out the better ones)")),
+            "{:?}",
+            session.log
+        );
+    }
     // The program the controller received is the grasp: open, pre-grasp,
     // approach, close, lift — at the default limits — and the arm ended at the lift.
     let state = world.controller.state();
