@@ -446,6 +446,13 @@ pub fn evaluate(
     };
     let mut contact_tilt_rad = 0.0;
     let mut verdict = verdict;
+    if verdict == Verdict::Accepted && config.approach.contact_depths {
+        if let Some(gap) = contact_depth_gap(&hand, object, config) {
+            if gap > config.search.z_diff_max_m {
+                verdict = Verdict::XozFailed { z_diff_m: gap };
+            }
+        }
+    }
     if verdict == Verdict::Accepted && config.approach.contact_tilt {
         let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
         contact_tilt_rad = contact_tilt(&hand, object, table, config).unwrap_or(0.0);
@@ -462,6 +469,62 @@ pub fn evaluate(
         verdict,
         contact_tilt_rad,
     }
+}
+
+/// The points under one pad of `hand` (its width along Y, its length along
+/// Z, on the `side` of the TCP, −1 or +1) as (outward offset, y, z)
+/// relative to the TCP, within the pad's reach when closed.
+fn under_pad(
+    hand: &HandInObject,
+    points: &[Point3<f64>],
+    side: f64,
+    config: &PlannerConfig,
+) -> Vec<(f64, f64, f64)> {
+    let g = &config.gripper;
+    let [cx, cy, cz] = hand.tcp;
+    let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
+    let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
+    points
+        .iter()
+        .filter(|p| (p.y - cy).abs() <= hw && (p.z - cz).abs() <= hd)
+        .map(|p| (side * (p.x - cx), p.y - cy, p.z - cz))
+        .filter(|&(out, _, _)| out > 0.0 && out <= reach)
+        .collect()
+}
+
+/// How far apart along the approach the two pads' first contacts lie [m]:
+/// per pad, the depth range of the points within [`PAD_COMPLIANCE_M`] of
+/// the outermost under it; 0 when the two ranges overlap, `None` when a pad
+/// has fewer than two points (nothing seen to compare).
+pub fn contact_depth_gap(
+    hand: &HandInObject,
+    points: &[Point3<f64>],
+    config: &PlannerConfig,
+) -> Option<f64> {
+    let mut ranges = Vec::with_capacity(2);
+    for side in [-1.0, 1.0] {
+        let under = under_pad(hand, points, side, config);
+        let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
+        // The second outermost point: one stray point is not a surface.
+        let mut touching: Vec<&(f64, f64, f64)> = under
+            .iter()
+            .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
+            .collect();
+        if touching.len() < 2 {
+            return None;
+        }
+        touching.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let second = touching[1].0;
+        let (lo, hi) = touching
+            .iter()
+            .filter(|q| q.0 >= second - PAD_COMPLIANCE_M)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
+                (lo.min(q.2), hi.max(q.2))
+            });
+        ranges.push((lo, hi));
+    }
+    let (a, b) = (ranges[0], ranges[1]);
+    Some((a.0.max(b.0) - a.1.min(b.1)).max(0.0))
 }
 
 /// How far a pad presses in past its first touch: the points within this
@@ -500,16 +563,9 @@ pub fn contact_tilt(
     let step = config.search.row_step_m;
     let [cx, cy, cz] = hand.tcp;
     let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
-    let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
     let mut worst: Option<f64> = None;
     for side in [-1.0, 1.0] {
-        // Outward offset of each point under this pad.
-        let under: Vec<(f64, f64, f64)> = points
-            .iter()
-            .filter(|p| (p.y - cy).abs() <= hw && (p.z - cz).abs() <= hd)
-            .map(|p| (side * (p.x - cx), p.y - cy, p.z - cz))
-            .filter(|&(out, _, _)| out > 0.0 && out <= reach)
-            .collect();
+        let under = under_pad(hand, points, side, config);
         if under.len() < 4 {
             continue;
         }
@@ -955,6 +1011,31 @@ mod tests {
         let paper = PlannerConfig::paper();
         let all_rows = at(&windows(&c, &z, &paper));
         assert!(all_rows > cfg.search.max_delta_rad, "{all_rows}");
+    }
+
+    #[test]
+    fn contacts_at_different_depths_along_the_approach_are_apart() {
+        let cfg = PlannerConfig::default();
+        // Walls: each pad touches its whole length, the ranges overlap.
+        let walls = two_sides(|_, _| Some(0.04));
+        assert_eq!(contact_depth_gap(&HAND, &walls, &cfg), Some(0.0));
+        // Seen down one wall and only at the other's top edge (a box from
+        // above): still one band.
+        let edge = two_sides(|_, z| (z > 0.016).then_some(0.04));
+        assert_eq!(contact_depth_gap(&HAND, &edge, &cfg), Some(0.0));
+        // A knob near the fingertips on one side, near the palm on the
+        // other (a duck closed beak to tail): 2.8 cm apart.
+        let mut pts = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (y, z) = (-0.02 + 0.002 * i as f64, -0.02 + 0.002 * j as f64);
+                pts.push(Point3::new(if z < -0.012 { -0.04 } else { -0.03 }, y, z));
+                pts.push(Point3::new(if z > 0.012 { 0.04 } else { 0.03 }, y, z));
+            }
+        }
+        let gap = contact_depth_gap(&HAND, &pts, &cfg).unwrap();
+        assert!(gap > cfg.search.z_diff_max_m, "{gap}");
+        assert!((gap - 0.028).abs() < 1e-9, "{gap}");
     }
 
     #[test]

@@ -418,6 +418,12 @@ pub struct ApproachConfig {
     pub max_contact_tilt_rad: f64,
     /// Ranking: score per radian of contact tilt.
     pub contact_tilt_weight: f64,
+    /// Stage G on the contacts themselves: the points each pad touches
+    /// first (within 2 mm of the outermost under it) must share a depth
+    /// band along the approach, give or take `search.z_diff_max_m`; a duck
+    /// closed beak to tail touches the beak 2 cm above the tail. The
+    /// paper's Z1 and Z2 are means over every row's boundary.
+    pub contact_depths: bool,
 }
 
 impl Default for ApproachConfig {
@@ -442,6 +448,7 @@ impl Default for ApproachConfig {
             contact_tilt: true,
             max_contact_tilt_rad: 0.6,
             contact_tilt_weight: 0.0,
+            contact_depths: true,
         }
     }
 }
@@ -470,6 +477,7 @@ impl ApproachConfig {
             contact_tilt: false,
             max_contact_tilt_rad: 0.6,
             contact_tilt_weight: 0.0,
+            contact_depths: false,
         }
     }
 }
