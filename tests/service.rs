@@ -859,3 +859,153 @@ async fn a_robot_at_exactly_its_limit_is_never_refused() {
     );
     server.stop().await;
 }
+
+/// Whether the server has closed `s`: a read within `wait` returns end of
+/// stream or a reset (not a timeout, which means it is still open).
+fn closed_by_server(s: &std::net::TcpStream, wait: Duration) -> bool {
+    use std::io::Read;
+    s.set_read_timeout(Some(wait)).unwrap();
+    let mut buf = [0u8; 1024];
+    let mut r = s;
+    loop {
+        match r.read(&mut buf) {
+            Ok(0) => return true,
+            Ok(_) => continue, // an answer (408, 431) before the close
+            Err(e) => {
+                return !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                )
+            }
+        }
+    }
+}
+
+/// The robot's side meanwhile: `n` plans over HTTP, each answered 200;
+/// their latencies [ms], sorted.
+async fn robot_plans(server: &Server, n: usize) -> Vec<f64> {
+    let req = posed("bottle", Encoding::Quantized, Codec::Zstd, "robot");
+    let mut ms = Vec::with_capacity(n);
+    for _ in 0..n {
+        let t = std::time::Instant::now();
+        let (status, _, body) = server.post_json(&req, vec![]).await;
+        assert_eq!(status, 200, "{body}");
+        assert_eq!(body["outcome"], "grasp");
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    ms.sort_by(f64::total_cmp);
+    ms
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_and_slow_header_connections_are_closed_while_a_robot_is_answered() {
+    let mut config = small_config();
+    config.connections.header_timeout_s = 1.0;
+    let server = Server::start(config).await;
+    let addr = server.addr;
+    // 300 connections that send nothing, 50 that send a request line and
+    // then a header byte every 200 ms (slowloris).
+    let hostile = tokio::task::spawn_blocking(move || {
+        use std::io::Write;
+        let idle: Vec<_> = (0..300)
+            .map(|_| std::net::TcpStream::connect(addr).unwrap())
+            .collect();
+        let mut slow: Vec<_> = (0..50)
+            .map(|_| {
+                let mut s = std::net::TcpStream::connect(addr).unwrap();
+                s.write_all(b"GET /readyz HTTP/1.1\r\nHost: graspd\r\nX-Slow: ")
+                    .unwrap();
+                s
+            })
+            .collect();
+        let start = std::time::Instant::now();
+        while start.elapsed() < Duration::from_millis(2500) {
+            for s in &mut slow {
+                let _ = s.write_all(b"a");
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        (idle, slow)
+    });
+    let ms = robot_plans(&server, 20).await;
+    eprintln!(
+        "robot beside 300 idle + 50 slowloris connections: median {:.1} ms, max {:.1} ms",
+        ms[ms.len() / 2],
+        ms[ms.len() - 1]
+    );
+    let (idle, slow) = hostile.await.unwrap();
+    // 2.5 s on, past the 1 s header timeout: every one of them is closed.
+    let closed = tokio::task::spawn_blocking(move || {
+        let i = idle
+            .iter()
+            .filter(|s| closed_by_server(s, Duration::from_secs(2)))
+            .count();
+        let s = slow
+            .iter()
+            .filter(|s| closed_by_server(s, Duration::from_secs(2)))
+            .count();
+        (i, s)
+    })
+    .await
+    .unwrap();
+    assert_eq!(closed, (300, 50));
+    robot_plans(&server, 3).await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_past_the_cap_are_closed_on_accept() {
+    let mut config = small_config();
+    config.connections.max_connections = 8;
+    config.connections.header_timeout_s = 30.0;
+    let server = Server::start(config).await;
+    let addr = server.addr;
+    let (held, extra_closed) = tokio::task::spawn_blocking(move || {
+        use std::io::Write;
+        // Eight connections, each half way through a request, hold the cap.
+        let held: Vec<_> = (0..8)
+            .map(|_| {
+                let mut s = std::net::TcpStream::connect(addr).unwrap();
+                s.write_all(b"GET /readyz HTTP/1.1\r\n").unwrap();
+                s
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(200));
+        let mut extra = std::net::TcpStream::connect(addr).unwrap();
+        let _ = extra.write_all(b"GET /readyz HTTP/1.1\r\nHost: graspd\r\n\r\n");
+        (held, closed_by_server(&extra, Duration::from_secs(2)))
+    })
+    .await
+    .unwrap();
+    assert!(extra_closed, "a ninth connection is closed at the cap of 8");
+    drop(held);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    // With the eight gone, robots are served again.
+    robot_plans(&server, 2).await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn oversized_headers_are_refused_and_the_connection_closed() {
+    let server = Server::start(small_config()).await;
+    let addr = server.addr;
+    let (head, closed) = tokio::task::spawn_blocking(move || {
+        use std::io::{Read, Write};
+        let mut s = std::net::TcpStream::connect(addr).unwrap();
+        let big = "a".repeat(64 << 10);
+        let _ = s.write_all(
+            format!("GET /readyz HTTP/1.1\r\nHost: graspd\r\nX-Big: {big}\r\n\r\n").as_bytes(),
+        );
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut buf = vec![0u8; 256];
+        let n = s.read(&mut buf).unwrap_or(0);
+        let head = String::from_utf8_lossy(&buf[..n]).to_string();
+        (head, closed_by_server(&s, Duration::from_secs(2)))
+    })
+    .await
+    .unwrap();
+    assert!(head.starts_with("HTTP/1.1 431"), "{head:?}");
+    assert!(closed);
+    robot_plans(&server, 1).await;
+    server.stop().await;
+}

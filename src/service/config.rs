@@ -17,6 +17,7 @@ pub struct ServiceConfig {
     pub listen: String,
     pub pool: PoolConfig,
     pub limits: LimitsConfig,
+    pub connections: ConnectionsConfig,
     /// Robot profiles. Empty: the built-in UR5 (`id = "ur5"`).
     pub robots: Vec<RobotConfig>,
     /// After SIGTERM: how long admitted requests may take to be answered
@@ -33,6 +34,7 @@ impl Default for ServiceConfig {
             listen: "127.0.0.1:50051".into(),
             pool: PoolConfig::default(),
             limits: LimitsConfig::default(),
+            connections: ConnectionsConfig::default(),
             robots: Vec::new(),
             drain_timeout_s: 20.0,
             fault_injection_panic_request_id: None,
@@ -85,6 +87,75 @@ impl Default for LimitsConfig {
             max_decompressed_bytes: l.max_decompressed_bytes,
             max_points: l.max_points,
         }
+    }
+}
+
+/// What one client may hold of the server: connections, time, streams.
+/// A robot PC keeps one or two connections; these bound what a broken or
+/// hostile client can tie up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConnectionsConfig {
+    /// Open connections at once; past it a new one is closed on accept.
+    pub max_connections: usize,
+    /// HTTP/1: a request's headers must arrive within this, counted from
+    /// the connection's first byte or the previous answer — so it is also
+    /// how long an idle keep-alive connection stays open [s].
+    pub header_timeout_s: f64,
+    /// Largest request head: HTTP/1 headers, HTTP/2 header list [bytes].
+    pub max_header_bytes: usize,
+    /// HTTP/2: streams (requests) one connection may have open at once.
+    pub max_streams_per_connection: u32,
+    /// HTTP/2: streams a client may reset before the server reads them
+    /// before the connection is closed (rapid reset, CVE-2023-44487).
+    pub max_pending_resets: usize,
+    /// HTTP/2: a ping every so often on a quiet connection; one left
+    /// unanswered for as long again closes it [s].
+    pub keepalive_s: f64,
+}
+
+impl Default for ConnectionsConfig {
+    fn default() -> Self {
+        Self {
+            max_connections: 4096,
+            header_timeout_s: 10.0,
+            max_header_bytes: 16 << 10,
+            max_streams_per_connection: 64,
+            max_pending_resets: 20,
+            keepalive_s: 30.0,
+        }
+    }
+}
+
+impl ConnectionsConfig {
+    fn validate(&self) -> Result<(), String> {
+        if !(1..=1_000_000).contains(&self.max_connections) {
+            return Err("connections.max_connections: must be between 1 and 1,000,000".into());
+        }
+        if !(self.header_timeout_s > 0.0 && self.header_timeout_s <= 3600.0) {
+            return Err(format!(
+                "connections.header_timeout_s = {}: must be more than 0 and at most 3600 s",
+                self.header_timeout_s
+            ));
+        }
+        if !(8192..=1 << 20).contains(&self.max_header_bytes) {
+            return Err("connections.max_header_bytes: must be between 8 KiB and 1 MiB".into());
+        }
+        if !(1..=10_000).contains(&self.max_streams_per_connection) {
+            return Err(
+                "connections.max_streams_per_connection: must be between 1 and 10,000".into(),
+            );
+        }
+        if !(1..=10_000).contains(&self.max_pending_resets) {
+            return Err("connections.max_pending_resets: must be between 1 and 10,000".into());
+        }
+        if !(self.keepalive_s >= 1.0 && self.keepalive_s <= 3600.0) {
+            return Err(format!(
+                "connections.keepalive_s = {}: must be between 1 and 3600 s",
+                self.keepalive_s
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -327,6 +398,7 @@ impl ServiceConfig {
                 self.drain_timeout_s
             ));
         }
+        self.connections.validate()?;
         if self.pool.workers > 1024 {
             return Err(format!(
                 "pool.workers = {}: at most 1024",

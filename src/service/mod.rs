@@ -119,40 +119,20 @@ pub async fn run(
     state.ready.store(true, Ordering::SeqCst);
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
     tracing::info!(%addr, workers = config.workers(), "graspd serving gRPC and HTTP");
-    // No Nagle: small answers must not wait for the peer's delayed ACK.
-    use axum::serve::ListenerExt;
-    let listener = listener.tap_io(|tcp| {
-        let _ = tcp.set_nodelay(true);
-    });
     // On the signal, readiness and health go down at once (balancers stop
     // sending), then the server stops accepting and drains.
-    let signalled = Arc::new(tokio::sync::Notify::new());
     let draining = {
         let (state, health) = (Arc::clone(&state), health.clone());
-        let signalled = Arc::clone(&signalled);
         async move {
             shutdown.await;
             state.ready.store(false, Ordering::SeqCst);
             health
                 .set_not_serving::<proto::grasp_planner_server::GraspPlannerServer<grpc::GrpcService>>()
                 .await;
-            signalled.notify_one();
         }
     };
     let drain = std::time::Duration::from_secs_f64(config.drain_timeout_s);
-    let served = axum::serve(listener, app).with_graceful_shutdown(draining);
-    // Admitted requests are answered; past the drain timeout graspd exits
-    // with whatever is still open.
-    let served = tokio::select! {
-        r = std::future::IntoFuture::into_future(served) => r,
-        _ = async {
-            signalled.notified().await;
-            tokio::time::sleep(drain).await;
-        } => {
-            tracing::warn!(drain_timeout_s = drain.as_secs_f64(), "drain timeout: exiting with requests still open");
-            Ok(())
-        }
-    };
+    let served = accept_loop(listener, app, &config.connections, draining, drain).await;
     let st = Arc::clone(&state);
     let _ = tokio::task::spawn_blocking(move || st.pool.shutdown()).await;
     let s = state.pool.stats();
@@ -163,5 +143,83 @@ pub async fn run(
         panicked = s.panicked,
         "graspd stopped"
     );
-    served.map_err(|e| format!("serve: {e}"))
+    served
+}
+
+/// Accepts connections until `draining` completes, serving each over
+/// HTTP/1 or HTTP/2 (as the client speaks) within `limits`; then lets every
+/// open connection finish what it has admitted — for up to `drain` — and
+/// returns.
+async fn accept_loop(
+    listener: tokio::net::TcpListener,
+    app: axum::Router,
+    limits: &config::ConnectionsConfig,
+    draining: impl Future<Output = ()>,
+    drain: std::time::Duration,
+) -> Result<(), String> {
+    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+    use hyper_util::server::conn::auto;
+
+    let mut builder = auto::Builder::new(TokioExecutor::new());
+    builder
+        .http1()
+        .timer(TokioTimer::new())
+        // Also while telling HTTP/1 from HTTP/2: a connection that sends
+        // nothing is closed after it too.
+        .header_read_timeout(std::time::Duration::from_secs_f64(limits.header_timeout_s))
+        .max_buf_size(limits.max_header_bytes);
+    let keepalive = std::time::Duration::from_secs_f64(limits.keepalive_s);
+    builder
+        .http2()
+        .timer(TokioTimer::new())
+        .max_concurrent_streams(limits.max_streams_per_connection)
+        .max_pending_accept_reset_streams(limits.max_pending_resets)
+        .max_header_list_size(limits.max_header_bytes as u32)
+        .keep_alive_interval(keepalive)
+        .keep_alive_timeout(keepalive);
+    let service = hyper_util::service::TowerToHyperService::new(app);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let open = Arc::new(tokio::sync::Semaphore::new(limits.max_connections));
+    tokio::pin!(draining);
+    loop {
+        let (tcp, peer) = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok(a) => a,
+                Err(e) => {
+                    // Out of descriptors and the like: pause, not spin.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            () = &mut draining => break,
+        };
+        let Ok(permit) = Arc::clone(&open).try_acquire_owned() else {
+            tracing::warn!(%peer, max_connections = limits.max_connections, "connection refused: at connections.max_connections");
+            drop(tcp);
+            continue;
+        };
+        // No Nagle: small answers must not wait for the peer's delayed ACK.
+        let _ = tcp.set_nodelay(true);
+        let (builder, service, watcher) = (builder.clone(), service.clone(), graceful.watcher());
+        tokio::spawn(async move {
+            let conn = builder
+                .serve_connection_with_upgrades(TokioIo::new(tcp), service)
+                .into_owned();
+            if let Err(e) = watcher.watch(conn).await {
+                tracing::debug!(%peer, error = %e, "connection ended");
+            }
+            drop(permit);
+        });
+    }
+    drop(listener);
+    // Admitted requests are answered; past the drain timeout graspd exits
+    // with whatever is still open.
+    tokio::select! {
+        () = graceful.shutdown() => {}
+        () = tokio::time::sleep(drain) => {
+            tracing::warn!(drain_timeout_s = drain.as_secs_f64(), "drain timeout: exiting with requests still open");
+        }
+    }
+    Ok(())
 }
