@@ -1009,3 +1009,46 @@ async fn oversized_headers_are_refused_and_the_connection_closed() {
     robot_plans(&server, 1).await;
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_body_that_stops_half_way_is_refused_after_the_body_timeout() {
+    let mut config = small_config();
+    config.connections.body_timeout_s = 1.0;
+    let server = Server::start(config).await;
+    let addr = server.addr;
+    // Ten clients declare 100 kB and send 1 kB of it.
+    let stalled = tokio::task::spawn_blocking(move || {
+        use std::io::{Read, Write};
+        let mut streams: Vec<_> = (0..10)
+            .map(|_| {
+                let mut s = std::net::TcpStream::connect(addr).unwrap();
+                s.write_all(
+                    b"POST /v1/plan HTTP/1.1\r\nHost: graspd\r\ncontent-type: application/json\r\ncontent-length: 100000\r\n\r\n",
+                )
+                .unwrap();
+                s.write_all(&[b' '; 1000]).unwrap();
+                s
+            })
+            .collect();
+        streams
+            .iter_mut()
+            .map(|s| {
+                s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+                let mut buf = vec![0u8; 4096];
+                let n = s.read(&mut buf).unwrap_or(0);
+                let answer = String::from_utf8_lossy(&buf[..n]).to_string();
+                (answer, closed_by_server(s, Duration::from_secs(2)))
+            })
+            .collect::<Vec<_>>()
+    });
+    robot_plans(&server, 10).await;
+    for (answer, closed) in stalled.await.unwrap() {
+        assert!(answer.starts_with("HTTP/1.1 408"), "{answer:?}");
+        assert!(
+            answer.contains("connections.body_timeout_s = 1 s"),
+            "{answer:?}"
+        );
+        assert!(closed);
+    }
+    server.stop().await;
+}

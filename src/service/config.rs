@@ -104,6 +104,9 @@ pub struct ConnectionsConfig {
     pub header_timeout_s: f64,
     /// Largest request head: HTTP/1 headers, HTTP/2 header list [bytes].
     pub max_header_bytes: usize,
+    /// HTTP: a request's body must arrive within this of its headers [s]
+    /// (gRPC calls are bounded by their deadline).
+    pub body_timeout_s: f64,
     /// HTTP/2: streams (requests) one connection may have open at once.
     pub max_streams_per_connection: u32,
     /// HTTP/2: streams a client may reset before the server reads them
@@ -120,6 +123,7 @@ impl Default for ConnectionsConfig {
             max_connections: 4096,
             header_timeout_s: 10.0,
             max_header_bytes: 16 << 10,
+            body_timeout_s: 30.0,
             max_streams_per_connection: 64,
             max_pending_resets: 20,
             keepalive_s: 30.0,
@@ -136,6 +140,12 @@ impl ConnectionsConfig {
             return Err(format!(
                 "connections.header_timeout_s = {}: must be more than 0 and at most 3600 s",
                 self.header_timeout_s
+            ));
+        }
+        if !(self.body_timeout_s > 0.0 && self.body_timeout_s <= 3600.0) {
+            return Err(format!(
+                "connections.body_timeout_s = {}: must be more than 0 and at most 3600 s",
+                self.body_timeout_s
             ));
         }
         if !(8192..=1 << 20).contains(&self.max_header_bytes) {

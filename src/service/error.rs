@@ -21,6 +21,9 @@ pub enum ServiceError {
     /// The request body is larger than the server accepts.
     #[error("message of {bytes} bytes exceeds the limit of {limit} bytes")]
     TooLarge { bytes: usize, limit: usize },
+    /// The request body did not arrive in time (HTTP; gRPC has deadlines).
+    #[error("body: not received within connections.body_timeout_s = {after_s} s")]
+    BodyTimeout { after_s: f64 },
     /// The service is shutting down.
     #[error("shutting down")]
     Unavailable,
@@ -54,6 +57,9 @@ impl ServiceError {
                 tonic::Code::ResourceExhausted,
                 StatusCode::PAYLOAD_TOO_LARGE,
             ),
+            Self::BodyTimeout { .. } => {
+                (tonic::Code::DeadlineExceeded, StatusCode::REQUEST_TIMEOUT)
+            }
             Self::Unavailable => (tonic::Code::Unavailable, StatusCode::SERVICE_UNAVAILABLE),
             Self::Internal(_) => (tonic::Code::Internal, StatusCode::INTERNAL_SERVER_ERROR),
         }

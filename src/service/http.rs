@@ -55,7 +55,11 @@ fn wants_protobuf(headers: &HeaderMap, name: header::HeaderName) -> bool {
         .is_some_and(|v| v.starts_with(PROTOBUF))
 }
 
-async fn plan(State(state): State<Arc<AppState>>, headers: HeaderMap, body: Bytes) -> Response {
+async fn plan(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    body: axum::body::Body,
+) -> Response {
     let mut seen = Seen::default();
     let result = plan_inner(&state, &headers, body, &mut seen).await;
     let id = seen
@@ -93,10 +97,34 @@ fn header_str<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
     headers.get(name).and_then(|v| v.to_str().ok())
 }
 
+/// The whole body, within `max_message_bytes` and the body timeout.
+async fn read_body(
+    state: &AppState,
+    headers: &HeaderMap,
+    body: axum::body::Body,
+) -> Result<Bytes, ServiceError> {
+    let limit = state.max_message_bytes;
+    let declared =
+        header_str(headers, "content-length").and_then(|v| v.trim().parse::<usize>().ok());
+    if let Some(bytes) = declared.filter(|&n| n > limit) {
+        return Err(ServiceError::TooLarge { bytes, limit });
+    }
+    match tokio::time::timeout(state.body_timeout, axum::body::to_bytes(body, limit)).await {
+        Err(_) => Err(ServiceError::BodyTimeout {
+            after_s: state.body_timeout.as_secs_f64(),
+        }),
+        Ok(Err(e)) => Err(ServiceError::invalid(
+            "body",
+            format!("cut off, or more than limits.max_message_bytes = {limit} bytes: {e}"),
+        )),
+        Ok(Ok(b)) => Ok(b),
+    }
+}
+
 async fn plan_inner(
     state: &Arc<AppState>,
     headers: &HeaderMap,
-    body: Bytes,
+    body: axum::body::Body,
     seen: &mut Seen,
 ) -> Result<core::PlanReply, ServiceError> {
     let deadline = match headers.get(TIMEOUT_HEADER) {
@@ -112,6 +140,7 @@ async fn plan_inner(
             Some(Instant::now() + Duration::from_millis(ms))
         }
     };
+    let body = read_body(state, headers, body).await?;
     let mut message = if wants_protobuf(headers, header::CONTENT_TYPE) {
         proto::PlanRequest::decode(body).map_err(|e| {
             ServiceError::invalid("body", format!("not a grasp.v1.PlanRequest: {e}"))

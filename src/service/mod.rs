@@ -41,6 +41,10 @@ pub struct AppState {
     pub robots: Vec<Arc<RobotProfile>>,
     pub pool: pool::Pool<JobOutput>,
     pub limits: Limits,
+    /// Largest request message as received [bytes].
+    pub max_message_bytes: usize,
+    /// HTTP: how long a request's body may take to arrive.
+    pub body_timeout: std::time::Duration,
     pub panic_request_id: Option<String>,
     pub metrics: metrics::Metrics,
     ready: AtomicBool,
@@ -83,6 +87,8 @@ pub async fn run(
             config.shares()?,
         ),
         limits: config.limits(),
+        max_message_bytes: config.limits.max_message_bytes,
+        body_timeout: std::time::Duration::from_secs_f64(config.connections.body_timeout_s),
         panic_request_id: config.fault_injection_panic_request_id.clone(),
         metrics: metrics::Metrics::new(robot_ids),
         ready: AtomicBool::new(false),
