@@ -18,6 +18,10 @@ data=${GRASPD_DATA:-../../shared/data}
 export RUSTC_BOOTSTRAP=1
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --version 0.13.2
 
+# Real plan requests, every encoding and codec, posed both ways
+# (examples/fuzz_seeds.rs): into corpus/plan_request and corpus/plan_request_json.
+real_requests() { (cd .. && cargo run --quiet --locked --example fuzz_seeds -- fuzz/corpus >/dev/null); }
+
 seed() { # TARGET: the seed inputs
     local c=corpus/$1
     mkdir -p "$c"
@@ -26,8 +30,10 @@ seed() { # TARGET: the seed inputs
          printf 'VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n0 0 1\n0.1 0 1\n' > "$c"/ascii.pcd ;;
     pcd_lzf) printf '\x0c\x00\x00\x00\x00\x03\x00\x00\x0b\x00\x00\x80\x3f\x00\x00\x00\x00\x00\x00\x80\x3f' > "$c"/short ;;
     ply) printf 'ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 1\n0.1 0 1\n' > "$c"/ascii.ply ;;
-    plan_request) printf '\x0a\x03ur5' > "$c"/robot ;;
-    plan_request_json) printf '{"robot_id":"ur5","world_from_sensor":{"position":{"x":0,"y":0,"z":1},"orientation":{"x":0,"y":0,"z":0,"w":1}},"point_cloud":{"height":1,"width":1,"point_step":12,"row_step":12,"fields":[{"name":"x","offset":0,"datatype":7,"count":1},{"name":"y","offset":4,"datatype":7,"count":1},{"name":"z","offset":8,"datatype":7,"count":1}],"data":"AAAAAAAAAAAAAIA/"}}' > "$c"/cloud.json ;;
+    plan_request) printf '\x0a\x03ur5' > "$c"/robot
+         real_requests ;;
+    plan_request_json) printf '{"robot_id":"ur5","world_from_sensor":{"position":{"x":0,"y":0,"z":1},"orientation":{"x":0,"y":0,"z":0,"w":1}},"point_cloud":{"height":1,"width":1,"point_step":12,"row_step":12,"fields":[{"name":"x","offset":0,"datatype":7,"count":1},{"name":"y","offset":4,"datatype":7,"count":1},{"name":"z","offset":8,"datatype":7,"count":1}],"data":"AAAAAAAAAAAAAIA/"}}' > "$c"/cloud.json
+         real_requests ;;
     rtde) printf '\x00\x24\x55\x01\x3f\xf0\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00' > "$c"/data
           printf '\x00\x23\x4f\x01DOUBLE,VECTOR6D,VECTOR6D,UINT32' > "$c"/setup ;;
     config) cp -f ../examples/graspd.toml "$c"/ ;;
