@@ -1052,3 +1052,59 @@ async fn a_body_that_stops_half_way_is_refused_after_the_body_timeout() {
     }
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn rapid_reset_streams_admit_nothing_and_a_robot_is_answered() {
+    let server = Server::start(small_config()).await;
+    let addr = server.addr;
+    // An HTTP/2 client that opens Plan calls and cancels each at once
+    // (CVE-2023-44487), 2000 times or until the server closes on it.
+    let attacker = tokio::spawn(async move {
+        let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let (mut client, conn) = h2::client::handshake(tcp).await.unwrap();
+        let conn = tokio::spawn(conn);
+        let mut sent = 0;
+        for _ in 0..2000 {
+            client = match client.clone().ready().await {
+                Ok(c) => c,
+                Err(_) => break,
+            };
+            let req = http::Request::post(format!("http://{addr}/grasp.v1.GraspPlanner/Plan"))
+                .header("content-type", "application/grpc")
+                .header("te", "trailers")
+                .body(())
+                .unwrap();
+            let Ok((_, mut stream)) = client.send_request(req, false) else {
+                break;
+            };
+            stream.send_reset(h2::Reason::CANCEL);
+            sent += 1;
+        }
+        drop(client);
+        let closed_by_server = conn.await.map(|r| r.is_err()).unwrap_or(true);
+        (sent, closed_by_server)
+    });
+    let ms = robot_plans(&server, 10).await;
+    let (sent, closed) = attacker.await.unwrap();
+    eprintln!(
+        "rapid reset: {sent} streams opened and cancelled (closed by the server: {closed}); robot median {:.1} ms",
+        ms[ms.len() / 2]
+    );
+    assert!(sent > 0);
+    // Streams cancelled before their message admit no job: the pool is idle.
+    let (status, _, body) = server.http("GET", "/metrics", vec![], vec![]).await;
+    assert_eq!(status, 200);
+    let metrics = String::from_utf8(body).unwrap();
+    let gauge = |name: &str| {
+        metrics
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.rsplit(' ').next())
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or_else(|| panic!("{name} in /metrics"))
+    };
+    assert_eq!(gauge("graspd_requests_waiting"), 0.0);
+    assert_eq!(gauge("graspd_requests_running"), 0.0);
+    robot_plans(&server, 2).await;
+    server.stop().await;
+}
