@@ -42,7 +42,7 @@ fn main() {
                     codec.as_str(),
                     if posed_by_joints { "joints" } else { "pose" }
                 );
-                let joints = posed_by_joints.then(|| (names.as_slice(), q.as_slice()));
+                let joints = posed_by_joints.then_some((names.as_slice(), q.as_slice()));
                 let pose = (!posed_by_joints).then_some(&view.world_from_sensor);
                 let req = plan_request("ur5", &view.cloud, encoding, codec, joints, pose, &name)
                     .expect("a valid request");
