@@ -446,16 +446,20 @@ pub fn evaluate(
     };
     let mut contact_tilt_rad = 0.0;
     let mut verdict = verdict;
-    if verdict == Verdict::Accepted && config.approach.contact_depths {
-        if let Some(gap) = contact_depth_gap(&hand, object, config) {
+    let a = &config.approach;
+    // The points under each pad, once for both contact checks.
+    let pads = (verdict == Verdict::Accepted && (a.contact_depths || a.contact_tilt))
+        .then(|| Pads::under(&hand, object, config));
+    if let (Some(pads), true) = (&pads, a.contact_depths) {
+        if let Some(gap) = contact_depth_gap(pads) {
             if gap > config.search.z_diff_max_m {
                 verdict = Verdict::XozFailed { z_diff_m: gap };
             }
         }
     }
-    if verdict == Verdict::Accepted && config.approach.contact_tilt {
+    if let (Some(pads), true, Verdict::Accepted) = (&pads, a.contact_tilt, &verdict) {
         let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
-        contact_tilt_rad = contact_tilt(&hand, object, table, config).unwrap_or(0.0);
+        contact_tilt_rad = contact_tilt(&hand, pads, table, config).unwrap_or(0.0);
         if contact_tilt_rad > config.approach.max_contact_tilt_rad {
             verdict = Verdict::ContactSlanted {
                 tilt_rad: contact_tilt_rad,
@@ -471,59 +475,56 @@ pub fn evaluate(
     }
 }
 
-/// The points under one pad of `hand` (its width along Y, its length along
-/// Z, on the `side` of the TCP, −1 or +1) as (outward offset, y, z)
-/// relative to the TCP, within the pad's reach when closed.
-fn under_pad(
-    hand: &HandInObject,
-    points: &[Point3<f64>],
-    side: f64,
-    config: &PlannerConfig,
-) -> Vec<(f64, f64, f64)> {
-    let g = &config.gripper;
-    let [cx, cy, cz] = hand.tcp;
-    let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
-    let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
-    points
-        .iter()
-        .filter(|p| (p.y - cy).abs() <= hw && (p.z - cz).abs() <= hd)
-        .map(|p| (side * (p.x - cx), p.y - cy, p.z - cz))
-        .filter(|&(out, _, _)| out > 0.0 && out <= reach)
-        .collect()
+/// The points under each pad of a hand (its width along Y, its length
+/// along Z, on each side of the TCP), as (outward offset, y, z) relative to
+/// the TCP, within the pad's reach when closed: the −X pad's, then the +X
+/// pad's.
+pub struct Pads {
+    sides: [Vec<(f64, f64, f64)>; 2],
+}
+
+impl Pads {
+    pub fn under(hand: &HandInObject, points: &[Point3<f64>], config: &PlannerConfig) -> Self {
+        let g = &config.gripper;
+        let [cx, cy, cz] = hand.tcp;
+        let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
+        let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
+        let side = |sign: f64| {
+            points
+                .iter()
+                .filter(|p| (p.y - cy).abs() <= hw && (p.z - cz).abs() <= hd)
+                .map(|p| (sign * (p.x - cx), p.y - cy, p.z - cz))
+                .filter(|&(out, _, _)| out > 0.0 && out <= reach)
+                .collect()
+        };
+        Self {
+            sides: [side(-1.0), side(1.0)],
+        }
+    }
 }
 
 /// How far apart along the approach the two pads' first contacts lie [m]:
 /// per pad, the depth range of the points within [`PAD_COMPLIANCE_M`] of
 /// the outermost under it; 0 when the two ranges overlap, `None` when a pad
-/// has fewer than two points (nothing seen to compare).
-pub fn contact_depth_gap(
-    hand: &HandInObject,
-    points: &[Point3<f64>],
-    config: &PlannerConfig,
-) -> Option<f64> {
-    let mut ranges = Vec::with_capacity(2);
-    for side in [-1.0, 1.0] {
-        let under = under_pad(hand, points, side, config);
+/// touches fewer than two points (one stray point is not a surface).
+pub fn contact_depth_gap(pads: &Pads) -> Option<f64> {
+    let mut ranges = [(0.0, 0.0); 2];
+    for (under, range) in pads.sides.iter().zip(&mut ranges) {
         let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
-        // The second outermost point: one stray point is not a surface.
-        let mut touching: Vec<&(f64, f64, f64)> = under
+        let touching: Vec<_> = under
             .iter()
             .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
             .collect();
         if touching.len() < 2 {
             return None;
         }
-        touching.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let second = touching[1].0;
-        let (lo, hi) = touching
+        *range = touching
             .iter()
-            .filter(|q| q.0 >= second - PAD_COMPLIANCE_M)
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
                 (lo.min(q.2), hi.max(q.2))
             });
-        ranges.push((lo, hi));
     }
-    let (a, b) = (ranges[0], ranges[1]);
+    let [a, b] = ranges;
     Some((a.0.max(b.0) - a.1.min(b.1)).max(0.0))
 }
 
@@ -555,7 +556,7 @@ const PAD_COMPLIANCE_M: f64 = 0.002;
 /// slanted, a box's wall flat).
 pub fn contact_tilt(
     hand: &HandInObject,
-    points: &[Point3<f64>],
+    pads: &Pads,
     table: Option<(&Isometry3<f64>, &Plane)>,
     config: &PlannerConfig,
 ) -> Option<f64> {
@@ -564,8 +565,7 @@ pub fn contact_tilt(
     let [cx, cy, cz] = hand.tcp;
     let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
     let mut worst: Option<f64> = None;
-    for side in [-1.0, 1.0] {
-        let under = under_pad(hand, points, side, config);
+    for (side, under) in [-1.0, 1.0].into_iter().zip(&pads.sides) {
         if under.len() < 4 {
             continue;
         }
@@ -578,8 +578,8 @@ pub fn contact_tilt(
                 plane.distance(&(world_from_object * Point3::new(pad_x, cy + y, cz + z))) < band
             })
         };
-        let along_y = flattest_contact_slope(&under, |q| q.1, hw, step, |y| under_table(y, 0.0));
-        let along_z = flattest_contact_slope(&under, |q| q.2, hd, step, |z| under_table(0.0, z));
+        let along_y = flattest_contact_slope(under, |q| q.1, hw, step, |y| under_table(y, 0.0));
+        let along_z = flattest_contact_slope(under, |q| q.2, hd, step, |z| under_table(0.0, z));
         let (Some(sy), Some(sz)) = (along_y, along_z) else {
             continue;
         };
@@ -911,14 +911,28 @@ mod tests {
         opening_m: 0.1,
     };
 
+    /// [`contact_tilt`] of [`HAND`] on `points`.
+    fn tilt(
+        points: &[Point3<f64>],
+        table: Option<(&Isometry3<f64>, &Plane)>,
+        cfg: &PlannerConfig,
+    ) -> Option<f64> {
+        contact_tilt(&HAND, &Pads::under(&HAND, points, cfg), table, cfg)
+    }
+
+    /// [`contact_depth_gap`] of [`HAND`] on `points`.
+    fn depth_gap(points: &[Point3<f64>], cfg: &PlannerConfig) -> Option<f64> {
+        contact_depth_gap(&Pads::under(&HAND, points, cfg))
+    }
+
     #[test]
     fn walls_square_to_the_pads_touch_flat() {
         let cfg = PlannerConfig::default();
-        let t = contact_tilt(&HAND, &two_sides(|_, _| Some(0.04)), None, &cfg).unwrap();
+        let t = tilt(&two_sides(|_, _| Some(0.04)), None, &cfg).unwrap();
         assert!(t < 0.05, "{t}");
         // A round side the pads reach the widest line of: flat there too.
         let round = two_sides(|_, z| Some(0.04 - z * z / 0.08));
-        let t = contact_tilt(&HAND, &round, None, &cfg).unwrap();
+        let t = tilt(&round, None, &cfg).unwrap();
         assert!(t < 0.15, "{t}");
     }
 
@@ -928,12 +942,12 @@ mod tests {
         // Past y = 0.012 the right side flares out at 63° (a mug's rim):
         // the pad touches only the flare.
         let rim = two_sides(|y, _| Some(0.04 + 2.0 * (y - 0.012).max(0.0)));
-        let t = contact_tilt(&HAND, &rim, None, &cfg).unwrap();
+        let t = tilt(&rim, None, &cfg).unwrap();
         assert!(t > 0.7, "{t}");
         // The same flare along the approach: a side that widens towards
         // the palm (a handle's flank seen along the approach).
         let flank = two_sides(|_, z| Some(0.04 + 2.0 * (z - 0.012).max(0.0)));
-        let t = contact_tilt(&HAND, &flank, None, &cfg).unwrap();
+        let t = tilt(&flank, None, &cfg).unwrap();
         assert!(t > 0.7, "{t}");
         // Rejected with the default limit, kept with the check off.
         assert!(t > cfg.approach.max_contact_tilt_rad);
@@ -945,15 +959,15 @@ mod tests {
         // Seen only near the palm, still widening where the sensor stopped
         // seeing it: the side may be widest, and square, out of sight.
         let near_palm = two_sides(|_, z| (z > 0.008).then_some(0.04 - (z - 0.008)));
-        let t = contact_tilt(&HAND, &near_palm, None, &cfg).unwrap();
+        let t = tilt(&near_palm, None, &cfg).unwrap();
         assert!(t < 0.05, "{t}");
         // One stray point outside a flat wall is not a surface.
         let mut pts = two_sides(|_, _| Some(0.04));
         pts.push(Point3::new(0.047, 0.019, 0.0));
-        let t = contact_tilt(&HAND, &pts, None, &cfg).unwrap();
+        let t = tilt(&pts, None, &cfg).unwrap();
         assert!(t < 0.05, "{t}");
         // Nothing under either pad: no estimate.
-        assert!(contact_tilt(&HAND, &[Point3::new(0.0, 0.5, 0.0)], None, &cfg).is_none());
+        assert!(tilt(&[Point3::new(0.0, 0.5, 0.0)], None, &cfg).is_none());
     }
 
     #[test]
@@ -970,11 +984,11 @@ mod tests {
             offset: -0.002,
         };
         let at = Isometry3::identity();
-        let t = contact_tilt(&HAND, &wedge, Some((&at, &table)), &cfg).unwrap();
+        let t = tilt(&wedge, Some((&at, &table)), &cfg).unwrap();
         assert!(t > cfg.approach.max_contact_tilt_rad, "{t}");
         // A wall seen over the same band stays square.
         let wall = two_sides(|_, z| (z > 0.008).then_some(0.04));
-        let t = contact_tilt(&HAND, &wall, Some((&at, &table)), &cfg).unwrap();
+        let t = tilt(&wall, Some((&at, &table)), &cfg).unwrap();
         assert!(t < 0.05, "{t}");
     }
 
@@ -1018,11 +1032,11 @@ mod tests {
         let cfg = PlannerConfig::default();
         // Walls: each pad touches its whole length, the ranges overlap.
         let walls = two_sides(|_, _| Some(0.04));
-        assert_eq!(contact_depth_gap(&HAND, &walls, &cfg), Some(0.0));
+        assert_eq!(depth_gap(&walls, &cfg), Some(0.0));
         // Seen down one wall and only at the other's top edge (a box from
         // above): still one band.
         let edge = two_sides(|_, z| (z > 0.016).then_some(0.04));
-        assert_eq!(contact_depth_gap(&HAND, &edge, &cfg), Some(0.0));
+        assert_eq!(depth_gap(&edge, &cfg), Some(0.0));
         // A knob near the fingertips on one side, near the palm on the
         // other (a duck closed beak to tail): 2.8 cm apart.
         let mut pts = Vec::new();
@@ -1033,7 +1047,7 @@ mod tests {
                 pts.push(Point3::new(if z > 0.012 { 0.04 } else { 0.03 }, y, z));
             }
         }
-        let gap = contact_depth_gap(&HAND, &pts, &cfg).unwrap();
+        let gap = depth_gap(&pts, &cfg).unwrap();
         assert!(gap > cfg.search.z_diff_max_m, "{gap}");
         assert!((gap - 0.028).abs() < 1e-9, "{gap}");
     }
