@@ -881,6 +881,18 @@ fn closed_by_server(s: &std::net::TcpStream, wait: Duration) -> bool {
     }
 }
 
+/// The first answer the server writes on `s` (what one read within 5 s
+/// returns), and whether it then closes `s`.
+fn answer_then_closed(s: &std::net::TcpStream) -> (String, bool) {
+    use std::io::Read;
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut buf = vec![0u8; 4096];
+    let mut r = s;
+    let n = r.read(&mut buf).unwrap_or(0);
+    let answer = String::from_utf8_lossy(&buf[..n]).to_string();
+    (answer, closed_by_server(s, Duration::from_secs(2)))
+}
+
 /// The robot's side meanwhile: `n` plans over HTTP, each answered 200;
 /// their latencies [ms], sorted.
 async fn robot_plans(server: &Server, n: usize) -> Vec<f64> {
@@ -990,17 +1002,13 @@ async fn oversized_headers_are_refused_and_the_connection_closed() {
     let server = Server::start(small_config()).await;
     let addr = server.addr;
     let (head, closed) = tokio::task::spawn_blocking(move || {
-        use std::io::{Read, Write};
+        use std::io::Write;
         let mut s = std::net::TcpStream::connect(addr).unwrap();
         let big = "a".repeat(64 << 10);
         let _ = s.write_all(
             format!("GET /readyz HTTP/1.1\r\nHost: graspd\r\nX-Big: {big}\r\n\r\n").as_bytes(),
         );
-        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-        let mut buf = vec![0u8; 256];
-        let n = s.read(&mut buf).unwrap_or(0);
-        let head = String::from_utf8_lossy(&buf[..n]).to_string();
-        (head, closed_by_server(&s, Duration::from_secs(2)))
+        answer_then_closed(&s)
     })
     .await
     .unwrap();
@@ -1018,8 +1026,8 @@ async fn a_body_that_stops_half_way_is_refused_after_the_body_timeout() {
     let addr = server.addr;
     // Ten clients declare 100 kB and send 1 kB of it.
     let stalled = tokio::task::spawn_blocking(move || {
-        use std::io::{Read, Write};
-        let mut streams: Vec<_> = (0..10)
+        use std::io::Write;
+        let streams: Vec<_> = (0..10)
             .map(|_| {
                 let mut s = std::net::TcpStream::connect(addr).unwrap();
                 s.write_all(
@@ -1030,16 +1038,7 @@ async fn a_body_that_stops_half_way_is_refused_after_the_body_timeout() {
                 s
             })
             .collect();
-        streams
-            .iter_mut()
-            .map(|s| {
-                s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-                let mut buf = vec![0u8; 4096];
-                let n = s.read(&mut buf).unwrap_or(0);
-                let answer = String::from_utf8_lossy(&buf[..n]).to_string();
-                (answer, closed_by_server(s, Duration::from_secs(2)))
-            })
-            .collect::<Vec<_>>()
+        streams.iter().map(answer_then_closed).collect::<Vec<_>>()
     });
     robot_plans(&server, 10).await;
     for (answer, closed) in stalled.await.unwrap() {

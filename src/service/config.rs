@@ -99,8 +99,9 @@ pub struct ConnectionsConfig {
     /// Open connections at once; past it a new one is closed on accept.
     pub max_connections: usize,
     /// HTTP/1: a request's headers must arrive within this, counted from
-    /// the connection's first byte or the previous answer — so it is also
-    /// how long an idle keep-alive connection stays open [s].
+    /// the connection's start (telling HTTP/1 from HTTP/2 included) or the
+    /// previous answer — so it is also how long a connection that sends
+    /// nothing, or an idle keep-alive one, stays open [s].
     pub header_timeout_s: f64,
     /// Largest request head: HTTP/1 headers, HTTP/2 header list [bytes].
     pub max_header_bytes: usize,
@@ -136,18 +137,8 @@ impl ConnectionsConfig {
         if !(1..=1_000_000).contains(&self.max_connections) {
             return Err("connections.max_connections: must be between 1 and 1,000,000".into());
         }
-        if !(self.header_timeout_s > 0.0 && self.header_timeout_s <= 3600.0) {
-            return Err(format!(
-                "connections.header_timeout_s = {}: must be more than 0 and at most 3600 s",
-                self.header_timeout_s
-            ));
-        }
-        if !(self.body_timeout_s > 0.0 && self.body_timeout_s <= 3600.0) {
-            return Err(format!(
-                "connections.body_timeout_s = {}: must be more than 0 and at most 3600 s",
-                self.body_timeout_s
-            ));
-        }
+        up_to_an_hour("connections.header_timeout_s", self.header_timeout_s)?;
+        up_to_an_hour("connections.body_timeout_s", self.body_timeout_s)?;
         if !(8192..=1 << 20).contains(&self.max_header_bytes) {
             return Err("connections.max_header_bytes: must be between 8 KiB and 1 MiB".into());
         }
@@ -166,6 +157,17 @@ impl ConnectionsConfig {
             ));
         }
         Ok(())
+    }
+}
+
+/// A duration key [s]: more than 0 and at most an hour.
+fn up_to_an_hour(key: &str, seconds: f64) -> Result<(), String> {
+    if seconds > 0.0 && seconds <= 3600.0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key} = {seconds}: must be more than 0 and at most 3600 s"
+        ))
     }
 }
 
@@ -402,12 +404,7 @@ impl ServiceConfig {
     /// Validates and loads every robot profile.
     pub fn profiles(&self) -> Result<Vec<RobotProfile>, String> {
         self.shares()?;
-        if !(self.drain_timeout_s > 0.0 && self.drain_timeout_s <= 3600.0) {
-            return Err(format!(
-                "drain_timeout_s = {}: must be more than 0 and at most 3600 s",
-                self.drain_timeout_s
-            ));
-        }
+        up_to_an_hour("drain_timeout_s", self.drain_timeout_s)?;
         self.connections.validate()?;
         if self.pool.workers > 1024 {
             return Err(format!(

@@ -120,8 +120,7 @@ pub async fn run(
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .into_axum_router()
-        .merge(http::router(Arc::clone(&state)))
-        .layer(axum::extract::DefaultBodyLimit::max(max_message));
+        .merge(http::router(Arc::clone(&state)));
     state.ready.store(true, Ordering::SeqCst);
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
     tracing::info!(%addr, workers = config.workers(), "graspd serving gRPC and HTTP");
@@ -138,7 +137,7 @@ pub async fn run(
         }
     };
     let drain = std::time::Duration::from_secs_f64(config.drain_timeout_s);
-    let served = accept_loop(listener, app, &config.connections, draining, drain).await;
+    accept_loop(listener, app, &config.connections, draining, drain).await;
     let st = Arc::clone(&state);
     let _ = tokio::task::spawn_blocking(move || st.pool.shutdown()).await;
     let s = state.pool.stats();
@@ -149,7 +148,7 @@ pub async fn run(
         panicked = s.panicked,
         "graspd stopped"
     );
-    served
+    Ok(())
 }
 
 /// Accepts connections until `draining` completes, serving each over
@@ -162,7 +161,7 @@ async fn accept_loop(
     limits: &config::ConnectionsConfig,
     draining: impl Future<Output = ()>,
     drain: std::time::Duration,
-) -> Result<(), String> {
+) {
     use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
     use hyper_util::server::conn::auto;
 
@@ -227,5 +226,4 @@ async fn accept_loop(
             tracing::warn!(drain_timeout_s = drain.as_secs_f64(), "drain timeout: exiting with requests still open");
         }
     }
-    Ok(())
 }
