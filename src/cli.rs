@@ -28,6 +28,13 @@ enum LogFormat {
     Json,
 }
 
+/// The depth error model `sim-bench --families` renders with.
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+enum SensorArg {
+    Kinect,
+    Harsh,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Plan a grasp on one cloud (a PCD/PLY file, or a built-in synthetic scene).
@@ -146,6 +153,12 @@ enum Command {
         /// `--poses` is then the episodes per family.
         #[arg(long, value_delimiter = ',')]
         families: Option<Vec<String>>,
+        /// The depth error model for `--families`: `kinect` (the published
+        /// Kinect v1 model the planner was developed on) or `harsh` (twice
+        /// the axial noise, lateral jitter, shadowed and flying pixels at
+        /// depth edges, 1 % dropouts).
+        #[arg(long, value_enum, default_value_t = SensorArg::Kinect)]
+        sensor: SensorArg,
         /// Planner configuration (TOML) for `--families`.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -309,10 +322,13 @@ pub fn main() -> ExitCode {
             noise,
             lying,
             families,
+            sensor,
             config,
             json,
         } => match (families, config) {
-            (Some(families), config) => run_families(families, poses, seed, config.as_deref(), json),
+            (Some(families), config) => {
+                run_families(families, poses, seed, sensor, config.as_deref(), json)
+            }
             (None, Some(_)) => Err(
                 "--config: applies with --families; the arm benchmark plans with the UR5 profile's own configuration"
                     .into(),
@@ -360,10 +376,15 @@ fn run_families(
     families: Vec<String>,
     episodes: usize,
     seed: u64,
+    sensor: SensorArg,
     config: Option<&Path>,
     json: bool,
 ) -> Result<(), String> {
     let config = load_config(config)?;
+    let sensor = match sensor {
+        SensorArg::Kinect => crate::sim::Sensor::Kinect,
+        SensorArg::Harsh => crate::sim::Sensor::Harsh,
+    };
     let families: Vec<String> = if families.iter().any(|f| f == "all") {
         crate::sim::families::FAMILIES
             .iter()
@@ -372,7 +393,7 @@ fn run_families(
     } else {
         families
     };
-    let rows = crate::sim::families::run(&families, episodes, seed, &config)?;
+    let rows = crate::sim::families::run(&families, episodes, seed, &config, sensor)?;
     if json {
         println!(
             "{}",

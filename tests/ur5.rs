@@ -518,10 +518,10 @@ fn a_grasp_that_cannot_clear_the_table_is_not_sent() {
 #[test]
 fn an_alternative_grasp_is_taken_when_the_best_cannot_be_executed() {
     let world = SimWorld::seeded(3, Some("bottle")).unwrap();
-    let mut first_alternative = None;
+    let mut alternatives = Vec::new();
     let session = session_with(&world, &mut world.arm().unwrap(), |resp| {
         assert!(!resp.alternatives.is_empty(), "the bottle has alternatives");
-        first_alternative = resp.alternatives[0].pose;
+        alternatives = resp.alternatives.iter().map(|a| a.pose).collect();
         // Move the best grasp 3 m away: out of the arm's reach.
         let g = resp.grasp.as_mut().unwrap();
         g.pose.as_mut().unwrap().position.as_mut().unwrap().x += 3.0;
@@ -529,11 +529,21 @@ fn an_alternative_grasp_is_taken_when_the_best_cannot_be_executed() {
     })
     .unwrap();
     assert!(session.grasped, "{:?}", session.stop);
-    let want = first_alternative.unwrap().position.unwrap();
     let got = session.grasp.as_ref().unwrap().position;
-    assert_eq!(got, [want.x, want.y, want.z]);
-    assert!(session
-        .log
+    // The first alternative the arm can carry out: the one carried out, and
+    // the log names its rank (alternatives before it may be out of reach too).
+    let rank = alternatives
         .iter()
-        .any(|l| l.contains("alternative 1 (the arm cannot carry out the better")));
+        .position(|a| {
+            let p = a.unwrap().position.unwrap();
+            got == [p.x, p.y, p.z]
+        })
+        .expect("the grasp carried out is one of the alternatives")
+        + 1;
+    let said = format!("alternative {rank} (the arm cannot carry out the better");
+    assert!(
+        session.log.iter().any(|l| l.contains(&said)),
+        "{said:?} in {:?}",
+        session.log
+    );
 }

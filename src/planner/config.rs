@@ -403,6 +403,11 @@ pub struct ApproachConfig {
     /// walls of things on a table are near vertical, so a sloping closing
     /// axis meets them at a slant [rad].
     pub level_weight_rad: f64,
+    /// Ranking: score per unit of the window's seen width over
+    /// `gripper.max_opening_m` [rad]. Sides seen at a grazing angle and the
+    /// unseen far side make an object wider than its points show, so the
+    /// narrower way across is the safer closing (the naive planner's rule).
+    pub width_weight_rad: f64,
     /// Estimate the surface's slope where each pad first touches (the
     /// points under the pad within the pad's compliance of its outermost
     /// one, the side's profile across and along the pad) and reject a
@@ -444,6 +449,7 @@ impl Default for ApproachConfig {
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
             level_weight_rad: 0.3,
+            width_weight_rad: 0.4,
             lever_weight_rad_per_m: 10.0,
             contact_tilt: true,
             max_contact_tilt_rad: 0.6,
@@ -473,6 +479,7 @@ impl ApproachConfig {
             unseen_weight_rad: 0.0,
             tilt_weight_rad: 0.0,
             level_weight_rad: 0.0,
+            width_weight_rad: 0.0,
             lever_weight_rad_per_m: 0.0,
             contact_tilt: false,
             max_contact_tilt_rad: 0.6,
@@ -670,6 +677,7 @@ impl PlannerConfig {
             1000.0,
         )?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
+        non_negative("approach.width_weight_rad", a.width_weight_rad, 100.0)?;
         positive(
             "approach.max_contact_tilt_rad",
             a.max_contact_tilt_rad,

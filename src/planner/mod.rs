@@ -387,6 +387,7 @@ fn search_target(
                 + a.unseen_weight_rad * unseen
                 + a.tilt_weight_rad * tilt
                 + a.level_weight_rad * slope
+                + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
                 + a.contact_tilt_weight * e.contact_tilt_rad;
             ranked.push((frames.len(), k, score));
         }

@@ -17,7 +17,7 @@ use serde::Serialize;
 use super::bench::count;
 use super::judge::{judge, Failure};
 use super::mesh::Mesh;
-use super::{look_at, Camera, Noise, Scene, Shape};
+use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
 use crate::cloud::PointCloud;
 use crate::planner::config::PlannerConfig;
 use crate::planner::geom::SplitMix64;
@@ -537,6 +537,7 @@ pub fn run(
     episodes: usize,
     seed: u64,
     config: &PlannerConfig,
+    sensor: Sensor,
 ) -> Result<Vec<FamilyRow>, String> {
     let mut ycb = Vec::new();
     if families.iter().any(|f| f.starts_with("ycb")) {
@@ -574,7 +575,7 @@ pub fn run(
             let camera = Camera {
                 noise: Some(Noise {
                     min_range_m: 0.4,
-                    ..Noise::kinect(seed ^ (k as u64).wrapping_mul(0x9E37))
+                    ..sensor.noise(seed ^ (k as u64).wrapping_mul(0x9E37))
                 }),
                 ..Camera::xtion()
             };

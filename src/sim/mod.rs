@@ -13,7 +13,7 @@ pub mod judge;
 pub mod mesh;
 mod scene;
 
-pub use camera::{look_at, Camera, Noise};
+pub use camera::{look_at, Camera, Noise, Sensor};
 pub use scene::{Hit, Primitive, Scene, Shape};
 
 use nalgebra::{Isometry3, Point3, Vector3};
