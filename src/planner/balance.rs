@@ -436,13 +436,29 @@ pub fn evaluate(
     // Fully open first, where nothing else is in the way: sides seen at a
     // grazing angle (a can from above) are wider than their points show.
     let wide = config.approach.open_wide && g.max_opening_m > tight + 1e-6;
+    // The extra opening belongs on the far side: the hand moves towards it,
+    // keeping the clearance on the seen side.
+    let far = if along > 0.0 { -1.0 } else { 1.0 };
+    let placed = |opening_m: f64| {
+        let slack = ((opening_m - window.width_max_m) / 2.0 - g.clearance_m).max(0.0);
+        let shift = if config.approach.unseen_shift {
+            (unseen * window.width_max_m / 2.0).min(slack)
+        } else {
+            0.0
+        };
+        let moved = Window {
+            x_center_m: window.x_center_m + far * shift,
+            ..window.clone()
+        };
+        place(&moved, &x, opening_m, obstacles, config)
+    };
     let (hand, verdict) = if wide {
-        match place(&window, &x, g.max_opening_m, obstacles, config) {
+        match placed(g.max_opening_m) {
             (hand, Verdict::Accepted) => (hand, Verdict::Accepted),
-            _ => place(&window, &x, tight, obstacles, config),
+            _ => placed(tight),
         }
     } else {
-        place(&window, &x, tight, obstacles, config)
+        placed(tight)
     };
     let mut contact_tilt_rad = 0.0;
     let mut verdict = verdict;

@@ -374,6 +374,11 @@ pub struct ApproachConfig {
     /// seen at a slant reaches farther on its hidden side than the contour
     /// shows (by r (1 − cos φ) at angle φ). 0 in the paper.
     pub unseen_opening: f64,
+    /// Put that extra opening on the far side: the hand moves away from
+    /// the sensor by half of it, as far as the seen side keeps
+    /// `gripper.clearance_m`. Opened symmetrically, the far finger got only
+    /// half the margin the unseen side needs.
+    pub unseen_shift: bool,
     /// Open the gripper fully where nothing else is in the way (the tight
     /// opening, seen width + clearance, only where the wide one collides):
     /// sides seen at a grazing angle — a can from above — are wider than
@@ -443,6 +448,7 @@ impl Default for ApproachConfig {
             stop_above_table: true,
             occlusion_check: true,
             unseen_opening: 1.0,
+            unseen_shift: true,
             open_wide: true,
             reach_contact: true,
             z_diff_weight_rad: 0.05,
@@ -472,6 +478,7 @@ impl ApproachConfig {
             stop_above_table: false,
             occlusion_check: false,
             unseen_opening: 0.0,
+            unseen_shift: false,
             open_wide: false,
             reach_contact: false,
             // One frame, ranked as the paper ranks: δ (and the centre tie-break).
