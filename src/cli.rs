@@ -90,6 +90,10 @@ enum Command {
         in_process: bool,
         #[arg(long)]
         json: bool,
+        /// The token (if any) is sent for every robot: with tokens, load
+        /// one robot per run.
+        #[command(flatten)]
+        security: crate::service::client::SecurityArgs,
     },
     /// Serve gRPC and HTTP/JSON on one port until SIGTERM or Ctrl-C.
     Serve {
@@ -209,6 +213,8 @@ struct CallArgs {
     /// Deadline for the request [ms].
     #[arg(long)]
     timeout_ms: Option<u64>,
+    #[command(flatten)]
+    security: crate::service::client::SecurityArgs,
 }
 
 #[derive(clap::Args)]
@@ -292,6 +298,7 @@ pub fn main() -> ExitCode {
             duration,
             in_process,
             json,
+            security,
         } => run_load(
             addr,
             robots,
@@ -304,6 +311,7 @@ pub fn main() -> ExitCode {
             duration,
             in_process,
             json,
+            &security,
         ),
         Command::Demo { seed, object, out } => {
             let seed = seed.unwrap_or_else(|| {
@@ -769,6 +777,7 @@ fn run_health(addr: &str, service: &str, timeout_ms: u64) -> Result<(), String> 
 
 fn run_call(args: CallArgs) -> Result<(), String> {
     use crate::service::{client, proto};
+    let security = args.security.load()?;
     let codec = parse_codec(&args.codec)?;
     let (cloud, true_pose) = match (&args.cloud, &args.synthetic) {
         (Some(p), None) => (read_cloud(p).map_err(|e| e.to_string())?, None),
@@ -828,7 +837,7 @@ fn run_call(args: CallArgs) -> Result<(), String> {
             headers.push((crate::service::http::TIMEOUT_HEADER, t.as_str()));
         }
         let (status, _, body) =
-            client::http_request(&args.addr, "POST", "/v1/plan", &headers, &body)
+            client::http_request_with(&args.addr, "POST", "/v1/plan", &headers, &body, &security)
                 .map_err(|e| client::describe_error(&args.addr, &e))?;
         println!("{}", String::from_utf8_lossy(&body));
         return if status == 200 {
@@ -839,12 +848,13 @@ fn run_call(args: CallArgs) -> Result<(), String> {
     }
     runtime()?.block_on(async move {
         let channel =
-            client::connect_replicas(&args.addr, std::time::Duration::from_secs(5)).await?;
+            client::connect_replicas_with(&args.addr, std::time::Duration::from_secs(5), &security)
+                .await?;
         let mut c = proto::grasp_planner_client::GraspPlannerClient::new(channel)
             .max_decoding_message_size(64 << 20)
             .max_encoding_message_size(64 << 20);
         let timeout = args.timeout_ms.map(std::time::Duration::from_millis);
-        let resp = client::plan_retrying(&mut c, &req, timeout)
+        let resp = client::plan_retrying_with(&mut c, &req, timeout, &security)
             .await
             .map_err(|s| {
                 format!(
@@ -936,7 +946,9 @@ fn run_load(
     duration: f64,
     in_process: bool,
     json: bool,
+    security: &crate::service::client::SecurityArgs,
 ) -> Result<(), String> {
+    let security = security.load()?;
     let robots = match robot_count {
         Some(n) => (0..n).map(|k| format!("ur5-{k}")).collect(),
         None => robots,
@@ -969,6 +981,9 @@ fn run_load(
                 weight: 1,
                 rate_limit_per_s: None,
                 rate_burst: None,
+                token_sha256: None,
+                token_sha256_file: None,
+                client_subject: None,
             })
             .collect();
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -991,6 +1006,7 @@ fn run_load(
         rates,
         concurrency,
         duration: std::time::Duration::from_secs_f64(duration),
+        security,
     };
     let report = crate::load::run(&spec)?;
     if json {

@@ -36,6 +36,8 @@ pub struct LoadSpec {
     pub rates: Option<Vec<f64>>,
     pub concurrency: usize,
     pub duration: Duration,
+    /// Token and TLS for every request.
+    pub security: client::Security,
 }
 
 /// One robot's share of the run.
@@ -179,9 +181,10 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         rt.block_on(async {
             let mut v = Vec::new();
             for _ in &spec.robots {
-                let ch = crate::service::client::connect_replicas(
+                let ch = crate::service::client::connect_replicas_with(
                     &addr,
                     std::time::Duration::from_secs(5),
+                    &spec.security,
                 )
                 .await?;
                 v.push(
@@ -196,24 +199,29 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
     let send = {
         let bodies = Arc::clone(&bodies);
         let addr = addr.clone();
+        let security = spec.security.clone();
         move |k: usize, mut grpc: Option<GraspPlannerClient<tonic::transport::Channel>>| {
             let bodies = Arc::clone(&bodies);
             let addr = addr.clone();
+            let security = security.clone();
             async move {
                 match (&bodies[k], grpc.as_mut()) {
-                    (Wire::Grpc(req), Some(c)) => match client::plan_retrying(c, req, None).await {
-                        Ok(_) => Ok(()),
-                        Err(s) => Err(code_name(s.code()).to_string()),
-                    },
+                    (Wire::Grpc(req), Some(c)) => {
+                        match client::plan_retrying_with(c, req, None, &security).await {
+                            Ok(_) => Ok(()),
+                            Err(s) => Err(code_name(s.code()).to_string()),
+                        }
+                    }
                     (Wire::Http(body), _) => {
                         let body = body.clone();
                         let r = tokio::task::spawn_blocking(move || {
-                            client::http_request(
+                            client::http_request_with(
                                 &addr,
                                 "POST",
                                 "/v1/plan",
                                 &[("content-type", "application/json")],
                                 &body,
+                                &security,
                             )
                         })
                         .await

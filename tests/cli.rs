@@ -229,7 +229,10 @@ fn serve_exits_cleanly_on_sigterm() {
         "--http",
     ]);
     assert!(!ok);
-    assert!(err.contains("https://x:1") && err.contains("TLS"), "{err}");
+    assert!(
+        err.contains("https://x:1") && err.contains("needs --tls-ca"),
+        "{err}"
+    );
     let (ok, text, err) = graspd(&["call", "--synthetic", "bottle", "--addr", &addr, "--http"]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();

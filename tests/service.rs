@@ -834,6 +834,7 @@ async fn a_robot_at_exactly_its_limit_is_never_refused() {
             rates: None,
             concurrency: callers,
             duration: Duration::from_millis(1500),
+            security: Default::default(),
         };
         tokio::task::spawn_blocking(move || graspd::load::run(&spec).unwrap())
     };

@@ -312,6 +312,9 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
             weight: 1,
             rate_limit_per_s: None,
             rate_burst: None,
+            token_sha256: None,
+            token_sha256_file: None,
+            client_subject: None,
         }],
         ..ServiceConfig::default()
     };

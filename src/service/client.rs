@@ -31,20 +31,17 @@ impl Encoding {
 }
 
 /// A graspd address as users write it: `host:port`, `http://host:port` (as
-/// tonic and grpcurl users do) or `[::1]:50051`; a trailing `/` is fine.
-/// Returns `host:port`. `https://` is refused by name: graspd serves plain
-/// TCP (TLS is not built yet).
+/// tonic and grpcurl users do), `https://host:port` (TLS: give the CA with
+/// `--tls-ca`) or `[::1]:50051`; a trailing `/` is fine. Returns `host:port`.
 pub fn parse_address(addr: &str) -> Result<String, String> {
     let a = addr.trim();
     let rest = if let Some(r) = a.strip_prefix("http://") {
         r
-    } else if a.starts_with("https://") {
-        return Err(format!(
-            "--addr {addr}: https:// needs TLS, which graspd does not serve yet; use http://HOST:PORT or HOST:PORT"
-        ));
+    } else if let Some(r) = a.strip_prefix("https://") {
+        r
     } else if let Some((scheme, _)) = a.split_once("://") {
         return Err(format!(
-            "--addr {addr}: scheme {scheme}:// is not one graspd speaks; use HOST:PORT or http://HOST:PORT"
+            "--addr {addr}: scheme {scheme}:// is not one graspd speaks; use HOST:PORT, http://HOST:PORT or https://HOST:PORT"
         ));
     } else {
         a
@@ -69,6 +66,225 @@ pub fn parse_address(addr: &str) -> Result<String, String> {
             "--addr {addr}: port {port:?} is not a number from 1 to 65535"
         )),
     }
+}
+
+/// The command line's credential and TLS flags (`graspd call`, `load`,
+/// `ur5`, `health`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct SecurityArgs {
+    /// Bearer token for the robot's credential (visible in `ps`: prefer
+    /// --token-file).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// A file holding the bearer token.
+    #[arg(long)]
+    pub token_file: Option<std::path::PathBuf>,
+    /// TLS: the CA certificate (PEM) that signed graspd's certificate.
+    #[arg(long)]
+    pub tls_ca: Option<std::path::PathBuf>,
+    /// mTLS: this client's certificate (PEM), with --tls-key.
+    #[arg(long)]
+    pub tls_cert: Option<std::path::PathBuf>,
+    /// mTLS: this client's private key (PEM).
+    #[arg(long)]
+    pub tls_key: Option<std::path::PathBuf>,
+}
+
+impl SecurityArgs {
+    pub fn load(&self) -> Result<Security, String> {
+        Security::load(
+            self.token.as_deref(),
+            self.token_file.as_deref(),
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+        )
+    }
+}
+
+/// How a client proves who it is and protects the connection: a bearer
+/// token, and TLS with the CA that signed graspd's certificate (plus, for
+/// mTLS, the client's own certificate and key).
+#[derive(Clone, Default)]
+pub struct Security {
+    /// Sent as `authorization: Bearer TOKEN`.
+    pub token: Option<String>,
+    pub tls: Option<ClientTls>,
+}
+
+/// TLS for a client: PEM CA, optional PEM certificate and key.
+#[derive(Clone)]
+pub struct ClientTls {
+    ca_pem: Vec<u8>,
+    identity: Option<(Vec<u8>, Vec<u8>)>,
+    rustls: std::sync::Arc<rustls::ClientConfig>,
+}
+
+impl std::fmt::Debug for Security {
+    // Never the token itself.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Security")
+            .field("token", &self.token.as_ref().map(|_| "<set>"))
+            .field("tls", &self.tls.is_some())
+            .field(
+                "client_cert",
+                &self.tls.as_ref().is_some_and(|t| t.identity.is_some()),
+            )
+            .finish()
+    }
+}
+
+impl Security {
+    /// From the command line's `--token`, `--token-file`, `--tls-ca`,
+    /// `--tls-cert` and `--tls-key`; errors name the flag.
+    pub fn load(
+        token: Option<&str>,
+        token_file: Option<&std::path::Path>,
+        tls_ca: Option<&std::path::Path>,
+        tls_cert: Option<&std::path::Path>,
+        tls_key: Option<&std::path::Path>,
+    ) -> Result<Self, String> {
+        let read = |flag: &str, p: &std::path::Path| {
+            std::fs::read(p).map_err(|e| format!("{flag} {}: {e}", p.display()))
+        };
+        let token = match (token, token_file) {
+            (Some(_), Some(_)) => return Err("--token, --token-file: give one".into()),
+            (Some(t), None) => Some(t.to_string()),
+            (None, Some(p)) => {
+                let t = String::from_utf8(read("--token-file", p)?)
+                    .map_err(|_| format!("--token-file {}: not UTF-8", p.display()))?;
+                Some(t.trim().to_string())
+            }
+            (None, None) => None,
+        };
+        if let Some(t) = &token {
+            if t.is_empty() || !t.bytes().all(|b| b.is_ascii_graphic()) {
+                return Err("--token: must be printable ASCII without spaces".into());
+            }
+        }
+        let identity = match (tls_cert, tls_key) {
+            (Some(c), Some(k)) => Some((read("--tls-cert", c)?, read("--tls-key", k)?)),
+            (None, None) => None,
+            _ => return Err("--tls-cert, --tls-key: give both or neither".into()),
+        };
+        let tls = match tls_ca {
+            None if identity.is_some() => {
+                return Err(
+                    "--tls-cert: needs --tls-ca (the CA that signed graspd's certificate)".into(),
+                )
+            }
+            None => None,
+            Some(p) => Some(ClientTls::new(read("--tls-ca", p)?, identity, p)?),
+        };
+        Ok(Self { token, tls })
+    }
+
+    /// The `authorization` header's value, if there is a token.
+    pub fn authorization(&self) -> Option<String> {
+        self.token.as_ref().map(|t| format!("Bearer {t}"))
+    }
+
+    /// Puts the token on a gRPC request.
+    pub fn authorize<T>(&self, r: &mut tonic::Request<T>) {
+        if let Some(v) = self.authorization().and_then(|v| v.parse().ok()) {
+            r.metadata_mut().insert("authorization", v);
+        }
+    }
+}
+
+impl ClientTls {
+    fn new(
+        ca_pem: Vec<u8>,
+        identity: Option<(Vec<u8>, Vec<u8>)>,
+        ca_path: &std::path::Path,
+    ) -> Result<Self, String> {
+        use rustls::pki_types::pem::PemObject;
+        use rustls::pki_types::{CertificateDer, PrivateKeyDer};
+        let flag = |e: &dyn std::fmt::Display| format!("--tls-ca {}: {e}", ca_path.display());
+        let mut roots = rustls::RootCertStore::empty();
+        for c in CertificateDer::pem_slice_iter(&ca_pem) {
+            roots.add(c.map_err(|e| flag(&e))?).map_err(|e| flag(&e))?;
+        }
+        if roots.is_empty() {
+            return Err(flag(&"no PEM certificate in it"));
+        }
+        let builder = rustls::ClientConfig::builder_with_provider(std::sync::Arc::new(
+            super::tls::provider(),
+        ))
+        .with_safe_default_protocol_versions()
+        .map_err(|e| format!("TLS: {e}"))?
+        .with_root_certificates(roots);
+        let mut config = match &identity {
+            Some((cert, key)) => {
+                let chain = CertificateDer::pem_slice_iter(cert)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| format!("--tls-cert: {e}"))?;
+                let key =
+                    PrivateKeyDer::from_pem_slice(key).map_err(|e| format!("--tls-key: {e}"))?;
+                builder
+                    .with_client_auth_cert(chain, key)
+                    .map_err(|e| format!("--tls-cert, --tls-key: {e}"))?
+            }
+            None => builder.with_no_client_auth(),
+        };
+        config.alpn_protocols = vec![b"http/1.1".to_vec()];
+        Ok(Self {
+            ca_pem,
+            identity,
+            rustls: std::sync::Arc::new(config),
+        })
+    }
+
+    /// tonic's TLS settings for a server named `host`.
+    fn grpc(&self, host: &str) -> tonic::transport::ClientTlsConfig {
+        let mut c = tonic::transport::ClientTlsConfig::new()
+            .ca_certificate(tonic::transport::Certificate::from_pem(&self.ca_pem))
+            .domain_name(host.trim_start_matches('[').trim_end_matches(']'));
+        if let Some((cert, key)) = &self.identity {
+            c = c.identity(tonic::transport::Identity::from_pem(cert, key));
+        }
+        c
+    }
+}
+
+/// The host part of `host:port`.
+fn host_of(host_port: &str) -> &str {
+    host_port.rsplit_once(':').map_or(host_port, |(h, _)| h)
+}
+
+/// An endpoint for `target` (`host:port` or a socket address), over TLS
+/// for a server named `host` when `security` has it.
+fn endpoint(
+    target: &str,
+    host: &str,
+    connect_timeout: std::time::Duration,
+    security: &Security,
+) -> Result<tonic::transport::Endpoint, String> {
+    let scheme = if security.tls.is_some() {
+        "https"
+    } else {
+        "http"
+    };
+    let mut e = tonic::transport::Endpoint::from_shared(format!("{scheme}://{target}"))
+        .map_err(|e| format!("--addr {target}: {e}"))?
+        .connect_timeout(connect_timeout)
+        .tcp_nodelay(true);
+    if let Some(tls) = &security.tls {
+        e = e
+            .tls_config(tls.grpc(host))
+            .map_err(|e| format!("TLS for {target}: {e}"))?;
+    }
+    Ok(e)
+}
+
+/// `https://` without `--tls-ca` is refused by name.
+fn check_scheme(addr: &str, security: &Security) -> Result<(), String> {
+    if addr.contains("https://") && security.tls.is_none() {
+        return Err(format!(
+            "--addr {addr}: https:// needs --tls-ca FILE, the CA that signed graspd's certificate"
+        ));
+    }
+    Ok(())
 }
 
 /// A connection error in words, with its causes: tonic's own text is only
@@ -103,11 +319,18 @@ pub async fn connect_channel(
     addr: &str,
     connect_timeout: std::time::Duration,
 ) -> Result<tonic::transport::Channel, String> {
+    connect_channel_with(addr, connect_timeout, &Security::default()).await
+}
+
+/// [`connect_channel`], over TLS when `security` has it.
+pub async fn connect_channel_with(
+    addr: &str,
+    connect_timeout: std::time::Duration,
+    security: &Security,
+) -> Result<tonic::transport::Channel, String> {
+    check_scheme(addr, security)?;
     let host_port = parse_address(addr)?;
-    tonic::transport::Endpoint::from_shared(format!("http://{host_port}"))
-        .map_err(|e| format!("--addr {addr}: {e}"))?
-        .connect_timeout(connect_timeout)
-        .tcp_nodelay(true)
+    endpoint(&host_port, host_of(&host_port), connect_timeout, security)?
         .connect()
         .await
         .map_err(|e| describe_error(&host_port, &e))
@@ -125,6 +348,17 @@ pub async fn connect_replicas(
     addr: &str,
     connect_timeout: std::time::Duration,
 ) -> Result<tonic::transport::Channel, String> {
+    connect_replicas_with(addr, connect_timeout, &Security::default()).await
+}
+
+/// [`connect_replicas`], over TLS when `security` has it (each replica's
+/// certificate checked against the name given, not its address).
+pub async fn connect_replicas_with(
+    addr: &str,
+    connect_timeout: std::time::Duration,
+    security: &Security,
+) -> Result<tonic::transport::Channel, String> {
+    check_scheme(addr, security)?;
     let parts: Vec<&str> = addr
         .split(',')
         .map(str::trim)
@@ -133,9 +367,10 @@ pub async fn connect_replicas(
     if parts.len() > 64 {
         return Err(format!("--addr: {} addresses, at most 64", parts.len()));
     }
-    let mut resolved = Vec::new();
+    let (mut resolved, mut hosts) = (Vec::new(), Vec::new());
     for part in &parts {
         let host_port = parse_address(part)?;
+        hosts.push(host_of(&host_port).to_string());
         let found = tokio::time::timeout(connect_timeout, tokio::net::lookup_host(&host_port))
             .await
             .map_err(|_| {
@@ -152,7 +387,7 @@ pub async fn connect_replicas(
     match resolved.as_slice() {
         [] => Err(format!("--addr {addr}: no address")),
         // One replica: a plain channel, its errors in the name given.
-        [_] if parts.len() == 1 => connect_channel(parts[0], connect_timeout).await,
+        [_] if parts.len() == 1 => connect_channel_with(parts[0], connect_timeout, security).await,
         many => {
             let mut reachable = false;
             for a in many {
@@ -169,13 +404,15 @@ pub async fn connect_replicas(
                     many.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(", ")
                 ));
             }
-            let endpoints = many.iter().map(|a| {
-                tonic::transport::Endpoint::from_shared(format!("http://{a}"))
-                    .expect("a socket address is a valid URI")
-                    .connect_timeout(connect_timeout)
-                    .tcp_nodelay(true)
-            });
-            Ok(tonic::transport::Channel::balance_list(endpoints))
+            // One name for the certificate check: the first given.
+            let host = hosts.first().map_or("localhost", String::as_str);
+            let endpoints = many
+                .iter()
+                .map(|a| endpoint(&a.to_string(), host, connect_timeout, security))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(tonic::transport::Channel::balance_list(
+                endpoints.into_iter(),
+            ))
         }
     }
 }
@@ -191,9 +428,20 @@ pub async fn plan_retrying(
     req: &proto::PlanRequest,
     timeout: Option<std::time::Duration>,
 ) -> Result<proto::PlanResponse, tonic::Status> {
+    plan_retrying_with(c, req, timeout, &Security::default()).await
+}
+
+/// [`plan_retrying`] with `security`'s token on every attempt.
+pub async fn plan_retrying_with(
+    c: &mut proto::grasp_planner_client::GraspPlannerClient<tonic::transport::Channel>,
+    req: &proto::PlanRequest,
+    timeout: Option<std::time::Duration>,
+    security: &Security,
+) -> Result<proto::PlanResponse, tonic::Status> {
     let mut attempt = 1;
     loop {
         let mut r = tonic::Request::new(req.clone());
+        security.authorize(&mut r);
         if let Some(t) = timeout {
             r.set_timeout(t);
         }
@@ -406,14 +654,45 @@ pub fn http_request(
     headers: &[(&str, &str)],
     body: &[u8],
 ) -> std::io::Result<HttpAnswer> {
+    http_request_with(addr, method, path, headers, body, &Security::default())
+}
+
+/// [`http_request`] over TLS and with the token when `security` has them.
+pub fn http_request_with(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+    security: &Security,
+) -> std::io::Result<HttpAnswer> {
     use std::io::{Read, Write};
+    check_scheme(addr, security).map_err(std::io::Error::other)?;
     let addr = &parse_address(addr).map_err(std::io::Error::other)?;
-    let mut s = std::net::TcpStream::connect(addr)?;
-    s.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
+    let tcp = std::net::TcpStream::connect(addr)?;
+    tcp.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
+    let mut s: Box<dyn ReadWrite> = match &security.tls {
+        None => Box::new(tcp),
+        Some(tls) => {
+            let name = rustls::pki_types::ServerName::try_from(
+                host_of(addr)
+                    .trim_start_matches('[')
+                    .trim_end_matches(']')
+                    .to_string(),
+            )
+            .map_err(std::io::Error::other)?;
+            let conn = rustls::ClientConnection::new(std::sync::Arc::clone(&tls.rustls), name)
+                .map_err(std::io::Error::other)?;
+            Box::new(rustls::StreamOwned::new(conn, tcp))
+        }
+    };
     let mut head = format!(
         "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
         body.len()
     );
+    if let Some(v) = security.authorization() {
+        head += &format!("Authorization: {v}\r\n");
+    }
     for (k, v) in headers {
         head += &format!("{k}: {v}\r\n");
     }
@@ -451,6 +730,9 @@ pub fn http_request(
     }
     Ok((status, hs, body))
 }
+
+trait ReadWrite: std::io::Read + std::io::Write {}
+impl<T: std::io::Read + std::io::Write> ReadWrite for T {}
 
 fn dechunk(mut b: &[u8]) -> Option<Vec<u8>> {
     let mut out = Vec::new();
@@ -600,7 +882,7 @@ pub fn answer_from_response(r: &proto::PlanResponse) -> Result<crate::planner::A
 
 #[cfg(test)]
 mod tests {
-    use super::parse_address;
+    use super::{check_scheme, parse_address, Security};
 
     #[test]
     fn addresses_in_every_form_users_write() {
@@ -613,12 +895,18 @@ mod tests {
         ] {
             assert_eq!(parse_address(given).unwrap(), want, "{given}");
         }
+        // https:// parses; without a CA it is refused when connecting.
+        assert_eq!(
+            parse_address("https://graspd:50051").unwrap(),
+            "graspd:50051"
+        );
+        let e = check_scheme("https://graspd:50051", &Security::default()).unwrap_err();
+        assert!(e.contains("needs --tls-ca"), "{e}");
     }
 
     #[test]
     fn bad_addresses_say_what_is_wrong() {
         for (given, says) in [
-            ("https://graspd:50051", "TLS"),
             ("grpc://graspd:50051", "scheme grpc://"),
             ("localhost", "HOST:PORT"),
             ("localhost:0", "port"),

@@ -18,6 +18,10 @@ pub struct ServiceConfig {
     pub pool: PoolConfig,
     pub limits: LimitsConfig,
     pub connections: ConnectionsConfig,
+    /// TLS on the one port (gRPC and HTTP, ALPN h2 and http/1.1); absent:
+    /// plain TCP.
+    pub tls: Option<TlsConfig>,
+    pub auth: AuthConfig,
     /// Robot profiles. Empty: the built-in UR5 (`id = "ur5"`).
     pub robots: Vec<RobotConfig>,
     /// After SIGTERM: how long admitted requests may take to be answered
@@ -35,11 +39,48 @@ impl Default for ServiceConfig {
             pool: PoolConfig::default(),
             limits: LimitsConfig::default(),
             connections: ConnectionsConfig::default(),
+            tls: None,
+            auth: AuthConfig::default(),
             robots: Vec::new(),
             drain_timeout_s: 20.0,
             fault_injection_panic_request_id: None,
         }
     }
+}
+
+/// The server's certificate and key, and optionally the CA that client
+/// certificates must chain to (mTLS).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    /// PEM certificate chain, leaf first.
+    pub cert: String,
+    /// PEM private key (PKCS#8, PKCS#1 or SEC1).
+    pub key: String,
+    /// PEM CA certificates for client certificates; absent: none asked for.
+    #[serde(default)]
+    pub client_ca: Option<String>,
+    /// With `client_ca`: refuse connections without a client certificate
+    /// (otherwise one is asked for and verified when given).
+    #[serde(default = "yes")]
+    pub require_client_cert: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// The operator's credential for the operational endpoints.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AuthConfig {
+    /// SHA-256 (hex) of the bearer token `/metrics` then requires.
+    pub operator_token_sha256: Option<String>,
+    /// The same, from a file (its first word).
+    pub operator_token_sha256_file: Option<String>,
+    /// Health and readiness behind the operator token too. Off by default:
+    /// load balancers and kubelets probe without credentials.
+    pub protect_health: bool,
 }
 
 /// The worker pool and admission.
@@ -235,6 +276,17 @@ pub struct RobotConfig {
     /// (at least 1).
     #[serde(default)]
     pub rate_burst: Option<f64>,
+    /// SHA-256 (hex) of the bearer token this robot's requests must carry
+    /// (`printf %s TOKEN | sha256sum`); the token itself is never stored.
+    #[serde(default)]
+    pub token_sha256: Option<String>,
+    /// The same, from a file (its first word): a Kubernetes secret.
+    #[serde(default)]
+    pub token_sha256_file: Option<String>,
+    /// A client certificate subject (RFC 4514, e.g. `CN=cell7`) that
+    /// authenticates as this robot over mTLS.
+    #[serde(default)]
+    pub client_subject: Option<String>,
 }
 
 fn default_weight() -> u32 {

@@ -483,13 +483,18 @@ pub fn work(
     Ok((plan, world_from_sensor, decode_ms))
 }
 
-/// Plans `req`, honouring `deadline` before and during the work.
+/// Plans `req` for `caller`, honouring `deadline` before and during the work.
 pub async fn plan(
     state: &Arc<AppState>,
     req: PlanRequest,
+    caller: &super::auth::Caller,
     deadline: Option<Instant>,
 ) -> Result<PlanReply, ServiceError> {
     let start = Instant::now();
+    if let Err(e) = state.auth.authorize(&req.robot_id, caller) {
+        state.metrics.auth_failure(&e);
+        return Err(e);
+    }
     if deadline.is_some_and(|d| start >= d) {
         return Err(ServiceError::DeadlineExceeded { stage: "arriving" });
     }

@@ -24,6 +24,12 @@ pub enum ServiceError {
     /// The request body did not arrive in time (HTTP; gRPC has deadlines).
     #[error("body: not received within connections.body_timeout_s = {after_s} s")]
     BodyTimeout { after_s: f64 },
+    /// No credential, or one the server does not know.
+    #[error("unauthenticated: {0}")]
+    Unauthenticated(String),
+    /// A credential for another robot than the one named.
+    #[error("permission denied: {0}")]
+    PermissionDenied(String),
     /// The service is shutting down.
     #[error("shutting down")]
     Unavailable,
@@ -60,6 +66,8 @@ impl ServiceError {
             Self::BodyTimeout { .. } => {
                 (tonic::Code::DeadlineExceeded, StatusCode::REQUEST_TIMEOUT)
             }
+            Self::Unauthenticated(_) => (tonic::Code::Unauthenticated, StatusCode::UNAUTHORIZED),
+            Self::PermissionDenied(_) => (tonic::Code::PermissionDenied, StatusCode::FORBIDDEN),
             Self::Unavailable => (tonic::Code::Unavailable, StatusCode::SERVICE_UNAVAILABLE),
             Self::Internal(_) => (tonic::Code::Internal, StatusCode::INTERNAL_SERVER_ERROR),
         }

@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use tonic::{Request, Response, Status};
 
+use super::auth::{Caller, PeerSubject};
 use super::core::{self, parse_grpc_timeout, PlanRequest};
 use super::error::ServiceError;
 use super::proto::{self, grasp_planner_server::GraspPlanner};
@@ -32,6 +33,13 @@ impl GraspPlanner for GrpcService {
             .get("x-request-id")
             .and_then(|v| v.to_str().ok())
             .map(String::from);
+        let caller = Caller::new(
+            request
+                .metadata()
+                .get("authorization")
+                .and_then(|v| v.to_str().ok()),
+            request.extensions().get::<PeerSubject>(),
+        );
         let mut message = request.into_inner();
         message.request_id = core::request_id(&message.request_id, header.as_deref());
         let (robot, id) = (message.robot_id.clone(), message.request_id.clone());
@@ -39,7 +47,7 @@ impl GraspPlanner for GrpcService {
         let result = match PlanRequest::try_from(message) {
             Ok(req) => {
                 cloud = Some((req.cloud.encoding_name(), req.cloud.data_len()));
-                core::plan(&self.state, req, deadline).await
+                core::plan(&self.state, req, &caller, deadline).await
             }
             Err(e) => Err(e),
         };

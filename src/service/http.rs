@@ -13,6 +13,7 @@ use axum::routing::{get, post};
 use axum::Router;
 use prost::Message;
 
+use super::auth::{Caller, PeerSubject};
 use super::core::{self, PlanRequest};
 use super::error::ServiceError;
 use super::proto;
@@ -24,12 +25,18 @@ const PROTOBUF: &str = "application/x-protobuf";
 pub const TIMEOUT_HEADER: &str = "x-timeout-ms";
 
 pub fn router(state: Arc<AppState>) -> Router {
-    Router::new()
-        .route("/v1/plan", post(plan))
-        .route("/v1/robots", get(robots))
+    let operational = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/readyz", get(ready))
         .route("/metrics", get(metrics))
+        .route_layer(axum::middleware::from_fn_with_state(
+            Arc::clone(&state),
+            operator_guard,
+        ));
+    Router::new()
+        .route("/v1/plan", post(plan))
+        .route("/v1/robots", get(robots))
+        .merge(operational)
         .with_state(state)
 }
 
@@ -40,6 +47,12 @@ impl IntoResponse for ServiceError {
             "error": { "code": format!("{code:?}"), "status": status.as_u16(), "message": self.to_string() }
         });
         let mut resp = (status, axum::Json(body)).into_response();
+        if matches!(self, ServiceError::Unauthenticated(_)) {
+            resp.headers_mut().insert(
+                header::WWW_AUTHENTICATE,
+                HeaderValue::from_static("Bearer realm=\"graspd\""),
+            );
+        }
         if let Some(s) = self.retry_after_s() {
             resp.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));
@@ -58,10 +71,12 @@ fn wants_protobuf(headers: &HeaderMap, name: header::HeaderName) -> bool {
 async fn plan(
     State(state): State<Arc<AppState>>,
     headers: HeaderMap,
+    subject: Option<axum::Extension<PeerSubject>>,
     body: axum::body::Body,
 ) -> Response {
     let mut seen = Seen::default();
-    let result = plan_inner(&state, &headers, body, &mut seen).await;
+    let caller = caller(&headers, subject.as_ref());
+    let result = plan_inner(&state, &headers, &caller, body, &mut seen).await;
     let id = seen
         .id
         .clone()
@@ -124,6 +139,7 @@ async fn read_body(
 async fn plan_inner(
     state: &Arc<AppState>,
     headers: &HeaderMap,
+    caller: &Caller,
     body: axum::body::Body,
     seen: &mut Seen,
 ) -> Result<core::PlanReply, ServiceError> {
@@ -155,7 +171,7 @@ async fn plan_inner(
     seen.id = Some(message.request_id.clone());
     let req = PlanRequest::try_from(message)?;
     seen.cloud = Some((req.cloud.encoding_name(), req.cloud.data_len()));
-    core::plan(state, req, deadline).await
+    core::plan(state, req, caller, deadline).await
 }
 
 async fn robots(State(state): State<Arc<AppState>>) -> Response {
@@ -175,6 +191,33 @@ async fn robots(State(state): State<Arc<AppState>>) -> Response {
         })
         .collect();
     axum::Json(serde_json::json!({ "robots": list })).into_response()
+}
+
+/// The caller of an HTTP request: its bearer token and client subject.
+fn caller(headers: &HeaderMap, subject: Option<&axum::Extension<PeerSubject>>) -> Caller {
+    Caller::new(
+        header_str(headers, "authorization"),
+        subject.map(|axum::Extension(s)| s),
+    )
+}
+
+/// The operator token (when configured) in front of `/healthz`, `/readyz`
+/// and `/metrics`; health and readiness only with `auth.protect_health`.
+async fn operator_guard(
+    State(state): State<Arc<AppState>>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let health = req.uri().path() != "/metrics";
+    let caller = Caller::new(
+        header_str(req.headers(), "authorization"),
+        req.extensions().get::<PeerSubject>(),
+    );
+    if let Err(e) = state.auth.operator(&caller, health) {
+        state.metrics.auth_failure(&e);
+        return e.into_response();
+    }
+    next.run(req).await
 }
 
 async fn ready(State(state): State<Arc<AppState>>) -> Response {

@@ -1,7 +1,8 @@
 //! What `/metrics` shows, in Prometheus' text format (the `prometheus`
 //! crate): request counts by robot, transport and code; request durations
 //! by stage (queue, decode, plan, total), robot and outcome; cloud bytes
-//! received by encoding; the pool's gauges and job counters. Robot labels
+//! received by encoding; the pool's gauges and job counters; credential
+//! refusals. Robot labels
 //! are the configured profiles' ids only — any other id is `unknown` — so a
 //! client cannot grow the label set.
 
@@ -26,6 +27,7 @@ pub struct Metrics {
     waiting: IntGauge,
     running: IntGauge,
     jobs: IntCounterVec,
+    auth_failures: IntCounterVec,
 }
 
 impl Metrics {
@@ -65,7 +67,15 @@ impl Metrics {
             &["end"],
         )
         .expect("valid metric");
-        for c in [&requests, &bytes, &jobs] {
+        let auth_failures = IntCounterVec::new(
+            Opts::new(
+                "graspd_auth_failures_total",
+                "Requests refused for their credential: unauthenticated (none, or unknown) or permission_denied (another robot's).",
+            ),
+            &["reason"],
+        )
+        .expect("valid metric");
+        for c in [&requests, &bytes, &jobs, &auth_failures] {
             registry
                 .register(Box::new(c.clone()))
                 .expect("unique metric");
@@ -88,7 +98,17 @@ impl Metrics {
             waiting,
             running,
             jobs,
+            auth_failures,
         }
+    }
+
+    /// A request refused by the credential check.
+    pub fn auth_failure(&self, e: &super::error::ServiceError) {
+        let reason = match e {
+            super::error::ServiceError::PermissionDenied(_) => "permission_denied",
+            _ => "unauthenticated",
+        };
+        self.auth_failures.with_label_values(&[reason]).inc();
     }
 
     fn robot<'a>(&'a self, id: &'a str) -> &'a str {

@@ -3,6 +3,7 @@
 //! and call the same [`core::plan`]; planning runs on the bounded worker
 //! [`pool`]; errors map to codes in one place ([`error`]).
 
+pub mod auth;
 pub mod client;
 pub mod config;
 pub mod core;
@@ -12,6 +13,7 @@ pub mod http;
 pub mod json;
 pub mod metrics;
 pub mod pool;
+pub mod tls;
 
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -47,6 +49,8 @@ pub struct AppState {
     pub body_timeout: std::time::Duration,
     pub panic_request_id: Option<String>,
     pub metrics: metrics::Metrics,
+    /// Per-robot credentials and the operator token.
+    pub auth: auth::Auth,
     ready: AtomicBool,
 }
 
@@ -75,6 +79,8 @@ pub async fn run(
 ) -> Result<(), String> {
     let robots: Vec<Arc<RobotProfile>> = config.profiles()?.into_iter().map(Arc::new).collect();
     let robot_ids = robots.iter().map(|r| r.id.clone()).collect();
+    let auth = auth::Auth::load(&config.auth, &config.robots)?;
+    let tls = config.tls.as_ref().map(tls::acceptor).transpose()?;
     let state = Arc::new(AppState {
         robots,
         pool: pool::Pool::start_with_shares(
@@ -91,6 +97,7 @@ pub async fn run(
         body_timeout: std::time::Duration::from_secs_f64(config.connections.body_timeout_s),
         panic_request_id: config.fault_injection_panic_request_id.clone(),
         metrics: metrics::Metrics::new(robot_ids),
+        auth,
         ready: AtomicBool::new(false),
     });
     let max_message = config.limits.max_message_bytes;
@@ -123,7 +130,13 @@ pub async fn run(
         .merge(http::router(Arc::clone(&state)));
     state.ready.store(true, Ordering::SeqCst);
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
-    tracing::info!(%addr, workers = config.workers(), "graspd serving gRPC and HTTP");
+    tracing::info!(%addr, workers = config.workers(), tls = tls.is_some(), mtls = config.tls.as_ref().is_some_and(|t| t.client_ca.is_some()), "graspd serving gRPC and HTTP");
+    if tls.is_none() && !addr.ip().is_loopback() {
+        tracing::warn!(%addr, "listening IN THE CLEAR on a non-loopback address: anyone on the network can read the clouds and the bearer tokens; set [tls] cert and key");
+    }
+    if tls.is_none() && state.auth.enabled() {
+        tracing::warn!("robots require bearer tokens, but without [tls] the tokens cross the network unencrypted");
+    }
     // On the signal, readiness and health go down at once (balancers stop
     // sending), then the server stops accepting and drains.
     let draining = {
@@ -137,7 +150,7 @@ pub async fn run(
         }
     };
     let drain = std::time::Duration::from_secs_f64(config.drain_timeout_s);
-    accept_loop(listener, app, &config.connections, draining, drain).await;
+    accept_loop(listener, app, tls, &config.connections, draining, drain).await;
     let st = Arc::clone(&state);
     let _ = tokio::task::spawn_blocking(move || st.pool.shutdown()).await;
     let s = state.pool.stats();
@@ -158,6 +171,7 @@ pub async fn run(
 async fn accept_loop(
     listener: tokio::net::TcpListener,
     app: axum::Router,
+    tls: Option<tokio_rustls::TlsAcceptor>,
     limits: &config::ConnectionsConfig,
     draining: impl Future<Output = ()>,
     drain: std::time::Duration,
@@ -182,7 +196,6 @@ async fn accept_loop(
         .max_header_list_size(limits.max_header_bytes as u32)
         .keep_alive_interval(keepalive)
         .keep_alive_timeout(keepalive);
-    let service = hyper_util::service::TowerToHyperService::new(app);
     let graceful = hyper_util::server::graceful::GracefulShutdown::new();
     let open = Arc::new(tokio::sync::Semaphore::new(limits.max_connections));
     tokio::pin!(draining);
@@ -206,12 +219,52 @@ async fn accept_loop(
         };
         // No Nagle: small answers must not wait for the peer's delayed ACK.
         let _ = tcp.set_nodelay(true);
-        let (builder, service, watcher) = (builder.clone(), service.clone(), graceful.watcher());
+        let (builder, app, watcher) = (builder.clone(), app.clone(), graceful.watcher());
+        let (tls, handshake) = (
+            tls.clone(),
+            std::time::Duration::from_secs_f64(limits.header_timeout_s),
+        );
         tokio::spawn(async move {
-            let conn = builder
-                .serve_connection_with_upgrades(TokioIo::new(tcp), service)
-                .into_owned();
-            if let Err(e) = watcher.watch(conn).await {
+            let ended = match tls {
+                None => {
+                    let service = hyper_util::service::TowerToHyperService::new(app);
+                    let conn = builder.serve_connection_with_upgrades(TokioIo::new(tcp), service);
+                    watcher.watch(conn.into_owned()).await
+                }
+                Some(acceptor) => {
+                    // The handshake within the header timeout: a client
+                    // that stalls in it holds a connection like a slowloris.
+                    let stream = match tokio::time::timeout(handshake, acceptor.accept(tcp)).await {
+                        Ok(Ok(s)) => s,
+                        Ok(Err(e)) => {
+                            tracing::debug!(%peer, error = %e, "TLS handshake failed");
+                            return;
+                        }
+                        Err(_) => {
+                            tracing::debug!(%peer, "TLS handshake timed out");
+                            return;
+                        }
+                    };
+                    // Every request on the connection carries its client
+                    // certificate's subject.
+                    let subject =
+                        tls::subject(stream.get_ref().1.peer_certificates()).map(auth::PeerSubject);
+                    let app = tower::ServiceExt::map_request(
+                        app,
+                        move |mut req: axum::http::Request<hyper::body::Incoming>| {
+                            if let Some(s) = &subject {
+                                req.extensions_mut().insert(s.clone());
+                            }
+                            req
+                        },
+                    );
+                    let service = hyper_util::service::TowerToHyperService::new(app);
+                    let conn =
+                        builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
+                    watcher.watch(conn.into_owned()).await
+                }
+            };
+            if let Err(e) = ended {
                 tracing::debug!(%peer, error = %e, "connection ended");
             }
             drop(permit);

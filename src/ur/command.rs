@@ -20,9 +20,12 @@ use crate::service::ServiceConfig;
 
 #[derive(Debug, clap::Args)]
 pub struct Ur5Args {
-    /// graspd address (host:port). Without it, a graspd starts in this process.
+    /// graspd address (host:port, or https://host:port with --tls-ca).
+    /// Without it, a graspd starts in this process.
     #[arg(long)]
     addr: Option<String>,
+    #[command(flatten)]
+    security: crate::service::client::SecurityArgs,
     /// Robot profile id on the server.
     #[arg(long, default_value = "ur5")]
     robot_id: String,
@@ -194,7 +197,7 @@ pub fn run(a: Ur5Args) -> Result<(), String> {
         }
     }
     let mut graspd = match &a.addr {
-        Some(addr) => Graspd::connect(addr)?,
+        Some(addr) => Graspd::connect_with(addr, a.security.load()?)?,
         None => Graspd::in_process(config)?,
     };
     // The server computes the sensor pose from the joints with its profile,

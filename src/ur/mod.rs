@@ -43,6 +43,8 @@ pub struct Graspd {
     pub addr: String,
     /// Deadline of each call.
     pub timeout: Duration,
+    /// Token and TLS.
+    security: crate::service::client::Security,
 }
 
 impl Graspd {
@@ -54,10 +56,20 @@ impl Graspd {
             .map_err(|e| format!("tokio runtime: {e}"))
     }
 
-    async fn dial(addr: &str, patience: Duration) -> Result<GrpcClient, String> {
+    async fn dial(
+        addr: &str,
+        patience: Duration,
+        security: &crate::service::client::Security,
+    ) -> Result<GrpcClient, String> {
         let until = std::time::Instant::now() + patience;
         loop {
-            match crate::service::client::connect_replicas(addr, Duration::from_secs(2)).await {
+            match crate::service::client::connect_replicas_with(
+                addr,
+                Duration::from_secs(2),
+                security,
+            )
+            .await
+            {
                 Ok(c) => return Ok(GrpcClient::new(c).max_encoding_message_size(64 << 20)),
                 Err(e) if e.starts_with("--addr") || std::time::Instant::now() > until => {
                     return Err(e)
@@ -69,14 +81,23 @@ impl Graspd {
 
     /// Connects to a running graspd at `addr` (host:port or http://host:port).
     pub fn connect(addr: &str) -> Result<Self, String> {
+        Self::connect_with(addr, crate::service::client::Security::default())
+    }
+
+    /// [`Graspd::connect`] with a token and TLS (`https://host:port`).
+    pub fn connect_with(
+        addr: &str,
+        security: crate::service::client::Security,
+    ) -> Result<Self, String> {
         let rt = Self::runtime()?;
-        let client = rt.block_on(Self::dial(addr, Duration::from_secs(2)))?;
+        let client = rt.block_on(Self::dial(addr, Duration::from_secs(2), &security))?;
         Ok(Self {
             rt,
             client,
             server: None,
             addr: addr.to_string(),
             timeout: Duration::from_secs(10),
+            security,
         })
     }
 
@@ -94,13 +115,15 @@ impl Graspd {
         let server = rt.spawn(service::run(listener, config, async move {
             let _ = stopped.await;
         }));
-        let client = rt.block_on(Self::dial(&addr, Duration::from_secs(5)))?;
+        let security = crate::service::client::Security::default();
+        let client = rt.block_on(Self::dial(&addr, Duration::from_secs(5), &security))?;
         Ok(Self {
             rt,
             client,
             server: Some((stop, server)),
             addr,
             timeout: Duration::from_secs(10),
+            security,
         })
     }
 
@@ -108,10 +131,11 @@ impl Graspd {
     pub fn plan(&mut self, req: proto::PlanRequest) -> Result<proto::PlanResponse, String> {
         let timeout = Some(self.timeout);
         self.rt
-            .block_on(crate::service::client::plan_retrying(
+            .block_on(crate::service::client::plan_retrying_with(
                 &mut self.client,
                 &req,
                 timeout,
+                &self.security,
             ))
             .map_err(|s| format!("graspd refused: {:?}: {}", s.code(), s.message()))
     }
@@ -120,6 +144,7 @@ impl Graspd {
     pub fn get_robot(&mut self, id: &str) -> Result<proto::Robot, String> {
         let mut req = tonic::Request::new(proto::GetRobotRequest { id: id.into() });
         req.set_timeout(self.timeout);
+        self.security.authorize(&mut req);
         self.rt
             .block_on(self.client.get_robot(req))
             .map(|r| r.into_inner())

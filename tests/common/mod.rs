@@ -1,5 +1,7 @@
-//! Shared test helpers: where the real data lives.
+//! Shared test helpers: where the real data lives; a test PKI.
 #![allow(dead_code)]
+
+pub mod pki;
 
 use std::path::PathBuf;
 
