@@ -160,13 +160,15 @@ def describe(resp):
           f"plan {t.plan_ms:.2f} ms")
 
 
-def grpc_target(addr):
-    """host:port from the forms users write: host:port or http://host:port[/].
-    graspd serves plain TCP, so https:// is refused by name."""
+def grpc_target(addr, tls):
+    """host:port from the forms users write: host:port, http://host:port[/]
+    or, with TLS (--tls-ca), https://host:port."""
     a = addr.strip()
     if a.startswith("https://"):
-        sys.exit(f"--addr {addr}: https:// needs TLS, which graspd does not serve yet; "
-                 "use http://HOST:PORT or HOST:PORT")
+        if not tls:
+            sys.exit(f"--addr {addr}: https:// needs --tls-ca FILE, the CA that signed "
+                     "graspd's certificate")
+        a = a[len("https://"):]
     if a.startswith("http://"):
         a = a[len("http://"):]
     a = a.rstrip("/")
@@ -179,23 +181,47 @@ def grpc_target(addr):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--addr", default="127.0.0.1:50051",
-                    help="graspd host:port or http://host:port")
+                    help="graspd host:port, http://host:port or (with --tls-ca) https://host:port")
     ap.add_argument("--robot", default="ur5", help="robot profile id (see ListRobots)")
     ap.add_argument("--depth", help="16-bit PGM depth image [mm]; default: a synthetic view")
     ap.add_argument("--k", help="fx,fy,cx,cy [px] of the depth camera (with --depth)")
     ap.add_argument("--joints", help="the arm's joint angles [rad], comma-separated, in the "
                     "robot's joint order (with --depth)")
     ap.add_argument("--timeout", type=float, default=5.0, help="deadline [s]")
+    ap.add_argument("--token", help="bearer token of the robot's credential (prefer --token-file)")
+    ap.add_argument("--token-file", help="a file holding the bearer token")
+    ap.add_argument("--tls-ca", help="TLS: the CA certificate (PEM) that signed graspd's")
+    ap.add_argument("--tls-cert", help="mTLS: this client's certificate (PEM), with --tls-key")
+    ap.add_argument("--tls-key", help="mTLS: this client's private key (PEM)")
     ap.add_argument("--expect", choices=["grasp", "next_view", "no_object", "no_grasp"],
                     help="exit 1 unless the answer is this outcome (for tests)")
     args = ap.parse_args()
 
-    channel = grpc.insecure_channel(grpc_target(args.addr), options=[
+    options = [
         ("grpc.max_send_message_length", 64 << 20),
         ("grpc.max_receive_message_length", 64 << 20),
-    ])
+    ]
+    target = grpc_target(args.addr, args.tls_ca)
+    if args.tls_ca:
+        if bool(args.tls_cert) != bool(args.tls_key):
+            ap.error("--tls-cert and --tls-key go together")
+        read = lambda p: open(p, "rb").read() if p else None
+        creds = grpc.ssl_channel_credentials(root_certificates=read(args.tls_ca),
+                                             private_key=read(args.tls_key),
+                                             certificate_chain=read(args.tls_cert))
+        channel = grpc.secure_channel(target, creds, options=options)
+    else:
+        if args.tls_cert:
+            ap.error("--tls-cert needs --tls-ca")
+        channel = grpc.insecure_channel(target, options=options)
+    if args.token and args.token_file:
+        ap.error("give --token or --token-file, not both")
+    token = args.token or (open(args.token_file).read().strip() if args.token_file else None)
+    # The credential goes with every call, as `authorization: Bearer TOKEN`.
+    metadata = [("authorization", f"Bearer {token}")] if token else []
     stub = pb_grpc.GraspPlannerStub(channel)
-    robot = stub.GetRobot(pb.GetRobotRequest(id=args.robot), timeout=args.timeout)
+    robot = stub.GetRobot(pb.GetRobotRequest(id=args.robot), timeout=args.timeout,
+                          metadata=metadata)
     print(f"robot {robot.id}: base {robot.base_link}, flange {robot.flange_link}, "
           f"joints {[j.name for j in robot.joints]}, "
           f"gripper opens to {robot.gripper.max_opening_m:.3f} m")
@@ -223,7 +249,7 @@ def main():
     req.depth.camera_info.k.extend([fx, 0, cx, 0, fy, cy, 0, 0, 1])
 
     try:
-        resp = stub.Plan(req, timeout=args.timeout)
+        resp = stub.Plan(req, timeout=args.timeout, metadata=metadata)
     except grpc.RpcError as e:
         # Every refusal names the field and the limit.
         print(f"refused: {e.code().name}: {e.details()}", file=sys.stderr)
