@@ -804,3 +804,80 @@ fn load_takes_a_rate_per_robot() {
         "{err}"
     );
 }
+
+/// SIGHUP reads the configuration file again for the credentials: the new
+/// token plans, the old one is refused, and a file that does not load
+/// leaves the credentials as they were.
+#[test]
+fn sighup_reloads_the_robot_tokens() {
+    let dir = std::env::temp_dir().join(format!("graspd-reload-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("graspd.toml");
+    let write = |token_sha256: &str| {
+        std::fs::write(
+            &file,
+            format!(
+                "[[robots]]\nid = \"ur5\"\nurdf = \"builtin:ur5\"\n\
+                 flange_from_sensor = {{ position = [0.0, 0.0, 0.1], orientation = [0.0, 0.0, 0.0, 1.0] }}\n\
+                 token_sha256 = \"{token_sha256}\"\n"
+            ),
+        )
+        .unwrap()
+    };
+    let hex = |t: &str| -> String {
+        graspd::service::auth::hash(t)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    };
+    write(&hex("first"));
+    let server = Replica::spawn(
+        &["--config", file.to_str().unwrap()],
+        &[],
+        std::process::Stdio::null(),
+    );
+    let call = |token: &str| {
+        graspd(&[
+            "call",
+            "--synthetic",
+            "can",
+            "--addr",
+            &server.addr,
+            "--token",
+            token,
+        ])
+    };
+    let hup = |pid: u32| {
+        assert!(Command::new("kill")
+            .args(["-HUP", &pid.to_string()])
+            .status()
+            .unwrap()
+            .success())
+    };
+    let (ok, _, err) = call("first");
+    assert!(ok, "{err}");
+    write(&hex("second"));
+    hup(server.child.id());
+    // The reload is asynchronous: wait until the new token plans.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while !call("second").0 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the new token never planned"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let (ok, _, err) = call("first");
+    assert!(
+        !ok && err.contains("the bearer token is not one this server knows"),
+        "{err}"
+    );
+    // A broken file: refused, the second token still plans.
+    write("not-a-hash");
+    hup(server.child.id());
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let (ok, _, err) = call("second");
+    assert!(ok, "{err}");
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -30,6 +30,10 @@ pub struct ServiceConfig {
     /// Testing only: a request whose `request_id` equals this panics inside
     /// the planner, to exercise panic isolation. Never set in production.
     pub fault_injection_panic_request_id: Option<String>,
+    /// The file this was read from (set by [`ServiceConfig::load`]): what
+    /// SIGHUP reads again for the credentials.
+    #[serde(skip)]
+    pub source: Option<std::path::PathBuf>,
 }
 
 impl Default for ServiceConfig {
@@ -44,6 +48,7 @@ impl Default for ServiceConfig {
             robots: Vec::new(),
             drain_timeout_s: 20.0,
             fault_injection_panic_request_id: None,
+            source: None,
         }
     }
 }
@@ -409,6 +414,7 @@ impl ServiceConfig {
             None => Self::default(),
         };
         config.apply_env(|k| std::env::var(k).ok())?;
+        config.source = file.map(std::path::Path::to_path_buf);
         Ok(config)
     }
 

@@ -491,7 +491,7 @@ pub async fn plan(
     deadline: Option<Instant>,
 ) -> Result<PlanReply, ServiceError> {
     let start = Instant::now();
-    if let Err(e) = state.auth.authorize(&req.robot_id, caller) {
+    if let Err(e) = state.auth().authorize(&req.robot_id, caller) {
         state.metrics.auth_failure(&e);
         return Err(e);
     }

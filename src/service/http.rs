@@ -213,7 +213,7 @@ async fn operator_guard(
         header_str(req.headers(), "authorization"),
         req.extensions().get::<PeerSubject>(),
     );
-    if let Err(e) = state.auth.operator(&caller, health) {
+    if let Err(e) = state.auth().operator(&caller, health) {
         state.metrics.auth_failure(&e);
         return e.into_response();
     }

@@ -49,8 +49,9 @@ pub struct AppState {
     pub body_timeout: std::time::Duration,
     pub panic_request_id: Option<String>,
     pub metrics: metrics::Metrics,
-    /// Per-robot credentials and the operator token.
-    pub auth: auth::Auth,
+    /// Per-robot credentials and the operator token; replaced whole on
+    /// SIGHUP ([`AppState::auth`]).
+    auth: std::sync::RwLock<Arc<auth::Auth>>,
     ready: AtomicBool,
 }
 
@@ -62,6 +63,16 @@ impl AppState {
             .find(|r| r.id == id)
             .cloned()
             .ok_or_else(|| ServiceError::UnknownRobot(id.to_string()))
+    }
+
+    /// The credentials in force now: a request keeps the ones it was
+    /// admitted with.
+    pub fn auth(&self) -> Arc<auth::Auth> {
+        Arc::clone(&self.auth.read().unwrap_or_else(|e| e.into_inner()))
+    }
+
+    fn replace_auth(&self, a: auth::Auth) {
+        *self.auth.write().unwrap_or_else(|e| e.into_inner()) = Arc::new(a);
     }
 
     /// Ready: profiles loaded and the pool running.
@@ -97,7 +108,7 @@ pub async fn run(
         body_timeout: std::time::Duration::from_secs_f64(config.connections.body_timeout_s),
         panic_request_id: config.fault_injection_panic_request_id.clone(),
         metrics: metrics::Metrics::new(robot_ids),
-        auth,
+        auth: std::sync::RwLock::new(Arc::new(auth)),
         ready: AtomicBool::new(false),
     });
     let max_message = config.limits.max_message_bytes;
@@ -134,7 +145,11 @@ pub async fn run(
     if tls.is_none() && !addr.ip().is_loopback() {
         tracing::warn!(%addr, "listening IN THE CLEAR on a non-loopback address: anyone on the network can read the clouds and the bearer tokens; set [tls] cert and key");
     }
-    if tls.is_none() && state.auth.enabled() {
+    #[cfg(unix)]
+    if let Some(path) = config.source.clone() {
+        reload_on_hangup(Arc::clone(&state), path, &config);
+    }
+    if tls.is_none() && state.auth().enabled() {
         tracing::warn!("robots require bearer tokens, but without [tls] the tokens cross the network unencrypted");
     }
     // On the signal, readiness and health go down at once (balancers stop
@@ -162,6 +177,40 @@ pub async fn run(
         "graspd stopped"
     );
     Ok(())
+}
+
+/// On each SIGHUP, reads the configuration file again and replaces the
+/// credentials (robot tokens and subjects, the operator token) if they
+/// load; anything else in the file needs a restart, and a file whose robot
+/// ids changed is refused whole. Requests in flight are unaffected.
+#[cfg(unix)]
+fn reload_on_hangup(state: Arc<AppState>, path: std::path::PathBuf, config: &ServiceConfig) {
+    let ids: Vec<String> = config.robots.iter().map(|r| r.id.clone()).collect();
+    let Ok(mut hup) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()) else {
+        tracing::warn!("no SIGHUP handler: credentials cannot be reloaded");
+        return;
+    };
+    tokio::spawn(async move {
+        while hup.recv().await.is_some() {
+            let file = path.display().to_string();
+            let loaded = ServiceConfig::load(Some(&path)).and_then(|c| {
+                let now: Vec<String> = c.robots.iter().map(|r| r.id.clone()).collect();
+                if now != ids {
+                    return Err(format!("the robots are not the same ({now:?}, running {ids:?}): restart to change them"));
+                }
+                auth::Auth::load(&c.auth, &c.robots)
+            });
+            match loaded {
+                Ok(a) => {
+                    state.replace_auth(a);
+                    tracing::info!(%file, "SIGHUP: credentials reloaded");
+                }
+                Err(error) => {
+                    tracing::warn!(%file, %error, "SIGHUP: credentials NOT reloaded; the old ones stay")
+                }
+            }
+        }
+    });
 }
 
 /// Accepts connections until `draining` completes, serving each over
