@@ -616,12 +616,10 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
         .map(|(i, (p, _))| (pack(cell_of(p)), i as u32))
         .collect();
     keyed.sort_unstable();
-    let mut cell_index: FxHashMap<u64, u32> = FxHashMap::default();
     let mut cell_coords: Vec<[i64; 3]> = Vec::new();
     let mut starts: Vec<u32> = Vec::new();
     for (k, &(key, i)) in keyed.iter().enumerate() {
         if k == 0 || keyed[k - 1].0 != key {
-            cell_index.insert(key, cell_coords.len() as u32);
             cell_coords.push(cell_of(&points[i as usize].0));
             starts.push(k as u32);
         }
@@ -641,18 +639,36 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
         }
         i
     }
+    // Cells are in key order — x, then y, then z — so each (x, y) column's
+    // cells are one run sorted by z: one lookup per neighbouring column,
+    // 13 of them, instead of one per neighbouring cell, 62.
+    let column = |x: i64, y: i64| pack([x, y, 0]);
+    let mut columns: FxHashMap<u64, (u32, u32)> = FxHashMap::default();
+    for (c, &[x, y, _]) in cell_coords.iter().enumerate() {
+        columns
+            .entry(column(x, y))
+            .and_modify(|r| r.1 = c as u32 + 1)
+            .or_insert((c as u32, c as u32 + 1));
+    }
     let tol2 = tolerance * tolerance;
     for (c, &[x, y, z]) in cell_coords.iter().enumerate() {
-        for dx in -2..=2i64 {
+        for dx in 0..=2i64 {
             for dy in -2..=2i64 {
-                for dz in -2..=2i64 {
-                    // Half of the stencil: each pair of cells once.
-                    if (dx, dy, dz) <= (0, 0, 0) {
-                        continue;
+                // Half of the stencil: each pair of cells once.
+                if dx == 0 && dy < 0 {
+                    continue;
+                }
+                let Some(&(start, end)) = columns.get(&column(x + dx, y + dy)) else {
+                    continue;
+                };
+                let run = &cell_coords[start as usize..end as usize];
+                let lowest = if dx == 0 && dy == 0 { z + 1 } else { z - 2 };
+                let first = run.partition_point(|cc| cc[2] < lowest);
+                for (k, cc) in run.iter().enumerate().skip(first) {
+                    if cc[2] > z + 2 {
+                        break;
                     }
-                    let Some(&o) = cell_index.get(&pack([x + dx, y + dy, z + dz])) else {
-                        continue;
-                    };
+                    let o = start + k as u32;
                     let (a, b) = (find(&mut parent, c as u32), find(&mut parent, o));
                     if a == b {
                         continue;
