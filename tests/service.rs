@@ -1108,3 +1108,68 @@ async fn rapid_reset_streams_admit_nothing_and_a_robot_is_answered() {
     robot_plans(&server, 2).await;
     server.stop().await;
 }
+
+/// HTTP/2 clients that never read their answers (flow-control window 0):
+/// each holds at most `max_streams_per_connection` streams whose answers
+/// wait in the server, and a well-behaved robot is answered meanwhile.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_that_never_read_hold_only_their_own_streams() {
+    let mut config = small_config();
+    config.connections.max_streams_per_connection = 16;
+    let server = Server::start(config).await;
+    let addr = server.addr;
+    let mut held = Vec::new();
+    for _ in 0..8 {
+        let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let (client, conn) = h2::client::Builder::new()
+            .initial_window_size(0)
+            .handshake::<_, axum::body::Bytes>(tcp)
+            .await
+            .unwrap();
+        tokio::spawn(conn);
+        // 20 asked for, 16 allowed at once by the server's SETTINGS: the
+        // client keeps the last 4 queued for a slot that never frees.
+        let mut responses = Vec::new();
+        for _ in 0..20 {
+            let mut c = client.clone().ready().await.unwrap();
+            let req = http::Request::get(format!("http://{addr}/v1/robots"))
+                .body(())
+                .unwrap();
+            responses.push(c.send_request(req, true).unwrap().0);
+        }
+        // Headers arrive (they are not flow-controlled); a body cannot.
+        // Streams past the cap are refused (REFUSED_STREAM: sent before
+        // the client had the server's SETTINGS) or wait in the client.
+        let mut answered = Vec::new();
+        for r in responses {
+            match tokio::time::timeout(Duration::from_millis(300), r).await {
+                Ok(Ok(r)) => answered.push(r),
+                Ok(Err(e)) => assert_eq!(e.reason(), Some(h2::Reason::REFUSED_STREAM), "{e}"),
+                Err(_) => {}
+            }
+        }
+        assert!(!answered.is_empty(), "the server answers the headers");
+        assert!(answered.iter().all(|r| r.status() == 200));
+        let body = answered.pop().unwrap().into_body();
+        let mut body = body;
+        let got = tokio::time::timeout(Duration::from_millis(300), body.data()).await;
+        assert!(got.is_err(), "no body byte through a zero window");
+        let open = answered.len() + 1;
+        held.push((client, answered, body, open));
+    }
+    let opened: usize = held.iter().map(|h| h.3).sum();
+    let ms = robot_plans(&server, 10).await;
+    eprintln!(
+        "never-reading clients: {opened} streams held on 8 connections; robot median {:.1} ms, max {:.1} ms",
+        ms[ms.len() / 2],
+        ms[ms.len() - 1]
+    );
+    // The stream cap held: 16 of the 20 streams were opened on each
+    // connection, the rest refused or waiting in the client.
+    for (_, _, _, open) in &held {
+        assert_eq!(*open, 16, "streams answered on one connection");
+    }
+    drop(held);
+    robot_plans(&server, 2).await;
+    server.stop().await;
+}
