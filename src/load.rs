@@ -68,6 +68,12 @@ pub struct LoadReport {
     pub p99_ms: f64,
     pub p999_ms: f64,
     pub max_ms: f64,
+    /// Refusals (any error answer): how fast they came back.
+    pub refused_p50_ms: f64,
+    pub refused_p99_ms: f64,
+    /// Answers whose `request_id` or `robot_id` was not the request's (a
+    /// swapped or misrouted answer): counted as errors `MISMATCH` too.
+    pub mismatched: u64,
     /// Cloud bytes per request on the wire.
     pub body_bytes: usize,
     /// Each robot's answers and latencies.
@@ -76,6 +82,7 @@ pub struct LoadReport {
 
 struct Tally {
     hist: Histogram<u64>,
+    refused: Histogram<u64>,
     ok: u64,
     errors: BTreeMap<String, u64>,
     /// Per robot: latencies of its answers, its errors.
@@ -142,6 +149,10 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         )?;
         body_bytes = client::body_bytes(&req);
         bodies.push(if spec.http {
+            // Each request's id goes in `x-request-id`, so the body is
+            // encoded once.
+            let mut req = req;
+            req.request_id.clear();
             Wire::Http(
                 serde_json::to_vec(&client::plan_request_json(&req)).map_err(|e| e.to_string())?,
             )
@@ -161,6 +172,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
     let hist = || Histogram::new_with_bounds(1, 60_000_000, 3).map_err(|e| e.to_string());
     let tally = Arc::new(Mutex::new(Tally {
         hist: hist()?,
+        refused: hist()?,
         ok: 0,
         errors: BTreeMap::new(),
         robots: spec
@@ -196,6 +208,10 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
             Ok::<_, String>(v)
         })?
     };
+    // Every request gets its own id, and its answer must carry that id and
+    // its robot's: a swapped or misrouted answer is an error, `MISMATCH`.
+    let next_id = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let robots = Arc::new(spec.robots.clone());
     let send = {
         let bodies = Arc::clone(&bodies);
         let addr = addr.clone();
@@ -204,22 +220,40 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
             let bodies = Arc::clone(&bodies);
             let addr = addr.clone();
             let security = security.clone();
+            let robot = robots[k].clone();
+            let id = format!(
+                "load-{robot}-{}",
+                next_id.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            );
             async move {
+                let matches = |got_id: &str, got_robot: &str| {
+                    if got_id == id && got_robot == robot {
+                        Ok(())
+                    } else {
+                        Err("MISMATCH".to_string())
+                    }
+                };
                 match (&bodies[k], grpc.as_mut()) {
                     (Wire::Grpc(req), Some(c)) => {
-                        match client::plan_retrying_with(c, req, None, &security).await {
-                            Ok(_) => Ok(()),
+                        let mut req = (**req).clone();
+                        req.request_id.clone_from(&id);
+                        match client::plan_retrying_with(c, &req, None, &security).await {
+                            Ok(r) => matches(&r.request_id, &r.robot_id),
                             Err(s) => Err(code_name(s.code()).to_string()),
                         }
                     }
                     (Wire::Http(body), _) => {
                         let body = body.clone();
+                        let header = id.clone();
                         let r = tokio::task::spawn_blocking(move || {
                             client::http_request_with(
                                 &addr,
                                 "POST",
                                 "/v1/plan",
-                                &[("content-type", "application/json")],
+                                &[
+                                    ("content-type", "application/json"),
+                                    ("x-request-id", &header),
+                                ],
                                 &body,
                                 &security,
                             )
@@ -227,7 +261,14 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
                         .await
                         .map_err(|e| e.to_string())?;
                         match r {
-                            Ok((200, _, _)) => Ok(()),
+                            Ok((200, _, body)) => {
+                                let v: serde_json::Value =
+                                    serde_json::from_slice(&body).unwrap_or_default();
+                                matches(
+                                    v["request_id"].as_str().unwrap_or(""),
+                                    v["robot_id"].as_str().unwrap_or(""),
+                                )
+                            }
                             Ok((status, _, _)) => Err(format!("HTTP {status}")),
                             Err(e) => Err(format!("io: {e}")),
                         }
@@ -247,6 +288,7 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
                 let _ = t.robots[k].0.record(us);
             }
             Err(code) => {
+                let _ = t.refused.record((latency.as_micros() as u64).max(1));
                 *t.errors.entry(code).or_insert(0) += 1;
                 t.robots[k].1 += 1;
             }
@@ -368,6 +410,9 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         p99_ms: q(0.99),
         p999_ms: q(0.999),
         max_ms: t.hist.max() as f64 / 1e3,
+        refused_p50_ms: t.refused.value_at_quantile(0.5) as f64 / 1e3,
+        refused_p99_ms: t.refused.value_at_quantile(0.99) as f64 / 1e3,
+        mismatched: t.errors.get("MISMATCH").copied().unwrap_or(0),
         body_bytes,
         per_robot: spec
             .robots
@@ -396,9 +441,9 @@ impl LoadReport {
                 .join(", ")
         };
         format!(
-            "{} · {} robot(s) · {} over {} · {} B/request\n{} requests, {} ok, {errors}, {:.1} s, {:.1} answers/s\nlatency ms: p50 {:.2}  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}\n",
+            "{} · {} robot(s) · {} over {} · {} B/request\n{} requests, {} ok, {errors}, {:.1} s, {:.1} answers/s\nlatency ms: p50 {:.2}  p90 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}\nrefusals ms: p50 {:.2}  p99 {:.2} · answers not matching their request: {}\n",
             self.mode, self.robots, self.encoding, self.transport, self.body_bytes, self.requests, self.ok, self.duration_s, self.achieved_rate_per_s,
-            self.p50_ms, self.p90_ms, self.p99_ms, self.p999_ms, self.max_ms
+            self.p50_ms, self.p90_ms, self.p99_ms, self.p999_ms, self.max_ms, self.refused_p50_ms, self.refused_p99_ms, self.mismatched
         )
     }
 }

@@ -847,6 +847,8 @@ async fn a_robot_at_exactly_its_limit_is_never_refused() {
     );
     let over = load(LIMIT + 1).await.unwrap();
     assert!(over.ok > 20, "{over:?}");
+    // Every answer carried its own request's id and robot.
+    assert_eq!(at_limit.mismatched + over.mismatched, 0);
     let refused: u64 = over
         .errors
         .iter()
