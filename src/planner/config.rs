@@ -34,6 +34,7 @@ impl PlannerConfig {
         c.isolate.min_object_extent_m = 0.02;
         c.isolate.min_object_height_m = 0.0;
         c.isolate.hidden_support = false;
+        c.isolate.merge_overhangs = false;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
         c.search.center_weight_rad_per_m = 0.1;
@@ -161,6 +162,14 @@ pub struct IsolateConfig {
     /// itself: seen from nearly straight above, a can shows its lid and
     /// hardly any side. The paper needs a visible support.
     pub hidden_support: bool,
+    /// A cluster that does not stand on the table (its lowest point above
+    /// `support_gap_m`) joins the standing cluster under it: a point of it
+    /// within `cluster_tolerance_m`, across the table, of a lower point of
+    /// that cluster. Seen from steeply above, a teddy's head hides the
+    /// body's rim around it and the two surfaces lie farther apart in depth
+    /// than the tolerance; nothing floats, so the head belongs to what is
+    /// under it. The paper's clusters are Euclidean only.
+    pub merge_overhangs: bool,
 }
 
 impl Default for IsolateConfig {
@@ -184,6 +193,7 @@ impl Default for IsolateConfig {
             table_margin_m: None,
             min_object_height_m: 0.008,
             hidden_support: true,
+            merge_overhangs: true,
         }
     }
 }

@@ -301,7 +301,10 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 break;
             }
             let voxels = voxel_grid(&above, cfg.voxel_size_m);
-            let clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
+            let mut clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
+            if cfg.merge_overhangs {
+                clusters = merge_overhangs(clusters, &voxels, &plane, cfg);
+            }
             let candidates: Vec<&Vec<usize>> = clusters
                 .iter()
                 .filter(|c| is_object_sized(c, &voxels, cfg))
@@ -496,6 +499,86 @@ fn foot_hidden(
         let t = v.dot(&dir);
         t > 0.0 && t < len && (v - dir * t).norm() <= near
     })
+}
+
+/// Clusters that do not stand on the table, each joined to the standing
+/// cluster with the most of its points over a lower point of that cluster
+/// (within `cluster_tolerance_m` across the table); see
+/// [`IsolateConfig::merge_overhangs`]. Largest first again.
+fn merge_overhangs(
+    mut clusters: Vec<Vec<usize>>,
+    voxels: &[(Point3<f64>, u64)],
+    plane: &Plane,
+    cfg: &IsolateConfig,
+) -> Vec<Vec<usize>> {
+    let u = super::geom::any_orthogonal(plane.normal.as_ref());
+    let v = plane.normal.cross(&u);
+    let cell = cfg.cluster_tolerance_m;
+    let across = |p: &Point3<f64>| (p.coords.dot(&u), p.coords.dot(&v));
+    let lowest = |c: &[usize]| {
+        c.iter()
+            .map(|&i| plane.distance(&voxels[i].0))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let gap = cfg.ransac_threshold_m + cfg.support_gap_m;
+    let standing: Vec<bool> = clusters.iter().map(|c| lowest(c) <= gap).collect();
+    if standing.iter().all(|&s| s) || !standing.iter().any(|&s| s) {
+        return clusters;
+    }
+    // The standing clusters' points in cells of the tolerance across the table.
+    let key = |(a, b): (f64, f64)| ((a / cell).floor() as i64, (b / cell).floor() as i64);
+    // Each point: its cluster, its height over the table, where it is across.
+    type Below = (usize, f64, (f64, f64));
+    let mut grid: FxHashMap<(i64, i64), Vec<Below>> = FxHashMap::default();
+    for (k, c) in clusters.iter().enumerate().filter(|(k, _)| standing[*k]) {
+        for &i in c {
+            let p = &voxels[i].0;
+            let at = across(p);
+            grid.entry(key(at))
+                .or_default()
+                .push((k, plane.distance(p), at));
+        }
+    }
+    let mut into: Vec<Option<usize>> = vec![None; clusters.len()];
+    for (f, c) in clusters.iter().enumerate().filter(|(k, _)| !standing[*k]) {
+        let mut votes: FxHashMap<usize, usize> = FxHashMap::default();
+        for &i in c {
+            let p = &voxels[i].0;
+            let (h, at) = (plane.distance(p), across(p));
+            let (ka, kb) = key(at);
+            let mut under: Option<usize> = None;
+            'cells: for da in -1..=1 {
+                for db in -1..=1 {
+                    for &(s, hs, bt) in grid.get(&(ka + da, kb + db)).into_iter().flatten() {
+                        let d2 = (at.0 - bt.0).powi(2) + (at.1 - bt.1).powi(2);
+                        if hs < h && d2 <= cell * cell {
+                            under = Some(s);
+                            break 'cells;
+                        }
+                    }
+                }
+            }
+            if let Some(s) = under {
+                *votes.entry(s).or_default() += 1;
+            }
+        }
+        into[f] = votes
+            .into_iter()
+            .max_by_key(|&(s, n)| (n, std::cmp::Reverse(s)))
+            .map(|(s, _)| s);
+    }
+    for f in 0..clusters.len() {
+        if let Some(s) = into[f] {
+            let moved = std::mem::take(&mut clusters[f]);
+            clusters[s].extend(moved);
+        }
+    }
+    clusters.retain(|c| !c.is_empty());
+    for c in &mut clusters {
+        c.sort_unstable();
+    }
+    clusters.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    clusters
 }
 
 fn within_reach(
@@ -701,6 +784,42 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
 mod tests {
     use super::*;
     use crate::planner::geom::SplitMix64;
+
+    #[test]
+    fn a_floating_cluster_joins_the_one_under_it_only() {
+        // A body on the table (0–4 cm high), a head 3 cm above its top
+        // (7–9 cm: more than the tolerance away, not standing), and a
+        // floating blob 20 cm to the side over nothing.
+        let grid = |x0: f64, z0: f64, z1: f64| {
+            let mut v = Vec::new();
+            let mut z = z0;
+            while z <= z1 + 1e-9 {
+                for i in 0..5 {
+                    for j in 0..5 {
+                        v.push(Point3::new(x0 + i as f64 * 0.005, j as f64 * 0.005, z));
+                    }
+                }
+                z += 0.005;
+            }
+            v
+        };
+        let mut pts = grid(0.0, 0.0, 0.04);
+        pts.extend(grid(0.005, 0.07, 0.09));
+        pts.extend(grid(0.2, 0.07, 0.09));
+        let voxels: Vec<_> = pts.iter().map(|p| (*p, 0)).collect();
+        let cfg = IsolateConfig::default();
+        let clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
+        assert_eq!(clusters.len(), 3, "three Euclidean clusters");
+        let table = Plane {
+            normal: Vector3::z_axis(),
+            offset: 0.0,
+        };
+        let merged = merge_overhangs(clusters, &voxels, &table, &cfg);
+        assert_eq!(merged.len(), 2);
+        let (body_and_head, blob) = (&merged[0], &merged[1]);
+        assert_eq!(body_and_head.len(), 9 * 25 + 5 * 25);
+        assert!(blob.iter().all(|&i| voxels[i].0.x >= 0.2));
+    }
 
     #[test]
     fn clusters_split_at_the_tolerance() {
