@@ -49,12 +49,17 @@ impl Server {
     }
 }
 
+/// The test PKI, written once per process: the tests run in parallel, and
+/// each writing its own CA over the others' made servers and clients
+/// disagree about the CA ("transport error", now and then).
 fn pki() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("graspd-pki-{}", std::process::id()));
-    if !dir.join("rogue.key").exists() {
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("graspd-pki-{}", std::process::id()));
         common::pki::write(&dir).unwrap();
-    }
-    dir
+        dir
+    })
+    .clone()
 }
 
 fn config(pki: &Path, mtls: bool) -> String {
