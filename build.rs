@@ -1,6 +1,7 @@
 //! Compiles `proto/` with protox (pure Rust; no system protoc), writes the
 //! descriptor set that gRPC reflection serves, and derives serde on the
-//! request messages so that HTTP/JSON requests use the same types as gRPC.
+//! request messages so that HTTP/JSON requests use the same types as gRPC
+//! (and their OpenAPI schemas, named after the proto messages).
 use std::path::PathBuf;
 
 use prost::Message;
@@ -30,18 +31,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for m in REQUEST_MESSAGES {
         b = b.message_attribute(
             format!(".grasp.v1.{m}"),
-            "#[derive(serde::Deserialize)] #[serde(default, deny_unknown_fields)]",
+            format!(
+                "#[derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema)] \
+                 #[serde(default, deny_unknown_fields)] #[schema(as = grasp::v1::{m})]"
+            ),
         );
     }
     for m in ["PointCloud2", "QuantizedCloud", "DepthImage"] {
         b = b
             .field_attribute(
                 format!(".grasp.v1.{m}.data"),
-                "#[serde(with = \"crate::service::json::base64\")]",
+                "#[serde(with = \"crate::service::json::base64\")] \
+                 #[schema(value_type = String, format = Byte, default = \"\")]",
             )
             .field_attribute(
                 format!(".grasp.v1.{m}.codec"),
-                "#[serde(with = \"crate::service::json::codec\")]",
+                "#[serde(with = \"crate::service::json::codec\")] \
+                 #[schema(value_type = crate::service::json::CodecName, default = \"none\")]",
             );
     }
     b.compile_fds(fds)?;

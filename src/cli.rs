@@ -132,6 +132,9 @@ enum Command {
         #[arg(long, default_value_t = 2000)]
         timeout_ms: u64,
     },
+    /// Print the OpenAPI 3.1 document of the HTTP API (what `GET
+    /// /openapi.json` serves), for client generators and contract tests.
+    Openapi,
     /// Objects × random standing poses through the closed loop (UR5, wrist camera,
     /// next views followed), judged on the true geometry; prints Table I-style figures.
     SimBench {
@@ -210,6 +213,10 @@ struct CallArgs {
     /// Use HTTP/JSON instead of gRPC.
     #[arg(long)]
     http: bool,
+    /// Print the request as the JSON body of `POST /v1/plan` and send
+    /// nothing (for curl, or another client, to send).
+    #[arg(long)]
+    print_request: bool,
     /// Deadline for the request [ms].
     #[arg(long)]
     timeout_ms: Option<u64>,
@@ -280,6 +287,10 @@ pub fn main() -> ExitCode {
             service,
             timeout_ms,
         } => run_health(&addr, &service, timeout_ms),
+        Command::Openapi => {
+            println!("{}", crate::service::openapi::json());
+            Ok(())
+        }
         Command::Ur5(args) => crate::ur::command::run(args),
         Command::UrSim(args) => crate::ur::command::run_sim(args, || {
             runtime()?.block_on(terminate());
@@ -822,6 +833,12 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         pose.as_ref(),
         "graspd-call",
     )?;
+    if args.print_request {
+        let body =
+            serde_json::to_string(&client::plan_request_json(&req)).map_err(|e| e.to_string())?;
+        println!("{body}");
+        return Ok(());
+    }
     eprintln!(
         "sending {} bytes of cloud ({}, {})",
         client::body_bytes(&req),

@@ -1175,3 +1175,127 @@ async fn clients_that_never_read_hold_only_their_own_streams() {
     robot_plans(&server, 2).await;
     server.stop().await;
 }
+
+/// The properties an answer may carry under `schema`, following `$ref`,
+/// `allOf` and `oneOf` (the shapes utoipa derives from serde's flatten and
+/// internally tagged enums).
+fn schema_properties(doc: &serde_json::Value, schema: &serde_json::Value, out: &mut Vec<String>) {
+    if let Some(r) = schema["$ref"].as_str() {
+        let name = r.trim_start_matches("#/components/schemas/");
+        return schema_properties(doc, &doc["components"]["schemas"][name], out);
+    }
+    for key in ["allOf", "oneOf"] {
+        for s in schema[key].as_array().into_iter().flatten() {
+            schema_properties(doc, s, out);
+        }
+    }
+    if let Some(p) = schema["properties"].as_object() {
+        out.extend(p.keys().cloned());
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_openapi_document_is_served_and_describes_the_answers() {
+    use graspd::service::error::ServiceError;
+    let server = Server::start(small_config()).await;
+    let (status, headers, body) = server.http("GET", "/openapi.json", vec![], vec![]).await;
+    assert_eq!(status, 200);
+    assert!(headers
+        .iter()
+        .any(|(k, v)| k == "content-type" && v == "application/json"));
+    assert_eq!(
+        std::str::from_utf8(&body).unwrap(),
+        service::openapi::json(),
+        "/openapi.json is what `graspd openapi` prints"
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(doc["openapi"], "3.1.0");
+    let plan = &doc["paths"]["/v1/plan"]["post"];
+    // Every error the service answers with has its status documented, with
+    // the error body.
+    let errors = [
+        ServiceError::invalid("f", "p"),
+        ServiceError::UnknownRobot("r".into()),
+        ServiceError::Overloaded {
+            what: "w".into(),
+            retry_after_s: 1,
+        },
+        ServiceError::DeadlineExceeded { stage: "s" },
+        ServiceError::TooLarge { bytes: 2, limit: 1 },
+        ServiceError::BodyTimeout { after_s: 1.0 },
+        ServiceError::Unauthenticated("u".into()),
+        ServiceError::PermissionDenied("p".into()),
+        ServiceError::Unavailable,
+        ServiceError::Internal("i".into()),
+    ];
+    for e in &errors {
+        let status = e.codes().1.as_u16().to_string();
+        let schema = &plan["responses"][&status]["content"]["application/json"]["schema"]["$ref"];
+        assert_eq!(
+            schema, "#/components/schemas/ErrorBody",
+            "{e:?}: status {status} is not documented with ErrorBody"
+        );
+        if e.retry_after_s().is_some() {
+            assert!(
+                plan["responses"][&status]["headers"]["retry-after"].is_object(),
+                "{status}: retry-after"
+            );
+        }
+    }
+    // A real grasp's keys are the documented ones, and every required one is there.
+    let (status, _, answer) = server
+        .post_json(
+            &posed("bottle", Encoding::Quantized, Codec::Zstd, "doc"),
+            vec![],
+        )
+        .await;
+    assert_eq!(status, 200);
+    assert_eq!(answer["outcome"], "grasp");
+    let mut documented = Vec::new();
+    schema_properties(
+        &doc,
+        &plan["responses"]["200"]["content"]["application/json"]["schema"],
+        &mut documented,
+    );
+    for key in answer.as_object().unwrap().keys() {
+        assert!(
+            documented.contains(key),
+            "answer key {key} is not in the document"
+        );
+    }
+    for part in ["Plan", "PlanReply"] {
+        let schema = &doc["components"]["schemas"][part]["allOf"][1];
+        for key in schema["required"].as_array().unwrap() {
+            assert!(
+                answer.get(key.as_str().unwrap()).is_some(),
+                "{part}: {key} missing"
+            );
+        }
+    }
+    let mut grasp = Vec::new();
+    schema_properties(&doc, &doc["components"]["schemas"]["Grasp"], &mut grasp);
+    for key in answer["grasp"].as_object().unwrap().keys() {
+        assert!(
+            grasp.contains(key),
+            "grasp key {key} is not in the document"
+        );
+    }
+    // An error's body is the documented ErrorBody, nothing more.
+    let (status, _, body) = server
+        .http(
+            "POST",
+            "/v1/plan",
+            vec![("content-type", "application/json".into())],
+            b"{}".to_vec(),
+        )
+        .await;
+    let e: graspd::service::http::ErrorBody = serde_json::from_slice(&body).unwrap();
+    assert_eq!(e.error.status, status);
+    assert_eq!(status, 400, "{}", e.error.message);
+    assert!(
+        e.error.message.starts_with("robot_id"),
+        "{}",
+        e.error.message
+    );
+    server.stop().await;
+}

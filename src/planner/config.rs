@@ -49,7 +49,7 @@ impl PlannerConfig {
 
 /// The two-finger gripper. Defaults: the class of gripper the paper used for
 /// bottles, cups and boxes (opens to 0.10 m, pads about 0.04 m wide).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GripperConfig {
     /// Grasp range: the widest opening between the pads [m].

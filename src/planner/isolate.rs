@@ -25,7 +25,7 @@ use crate::cloud::{is_finite, PointCloud};
 const MAX_COORD_M: f64 = 500.0;
 
 /// How the object was told apart from the rest.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Segmentation {
     /// A table plane was found and the object stands on it.

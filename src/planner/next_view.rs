@@ -18,7 +18,7 @@ use super::geom::{ransac_plane, SplitMix64};
 use super::object_frame::ObjectFrame;
 
 /// Which of the paper's two moves was chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Rule {
     /// The main plane is wider than the grasp range: look along it (β = α).
@@ -45,7 +45,7 @@ impl Rule {
 }
 
 /// Why the current view gave no grasp.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Trigger {
     /// Stage E: no row narrower than the grasp range.

@@ -5,11 +5,12 @@
 
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::Serialize;
+use utoipa::ToSchema;
 
 use super::next_view::{Rule, Trigger};
 
 /// A pose in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
 pub struct Pose {
     /// [m], world frame.
     pub position: [f64; 3],
@@ -48,7 +49,7 @@ impl Pose {
 ///   (object −Z: from the sensor's side), as a UR `tool0` z axis.
 ///
 /// `position` is the TCP: midway between the two pad centres.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Grasp {
     /// TCP position [m], world frame.
     pub position: [f64; 3],
@@ -86,7 +87,7 @@ impl Grasp {
 }
 
 /// The next sensor pose to look from.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct NextView {
     /// [m], world frame.
     pub sensor_position: [f64; 3],
@@ -137,7 +138,7 @@ impl NextView {
 }
 
 /// The kind of answer.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
 pub enum Outcome {
     Grasp {
@@ -164,7 +165,7 @@ impl Outcome {
 }
 
 /// The object frame, for the caller's information.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ObjectInfo {
     /// `world_from_object`: origin at the centroid, Y the principal axis.
     pub world_from_object: Pose,
@@ -184,7 +185,7 @@ pub struct ObjectInfo {
 }
 
 /// Point counts and stage timings.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, ToSchema)]
 pub struct Diagnostics {
     pub points_input: usize,
     pub points_finite_in_range: usize,
@@ -218,13 +219,14 @@ pub struct Diagnostics {
 }
 
 /// The planner's answer.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Plan {
     #[serde(flatten)]
     pub outcome: Outcome,
     /// Why this outcome, in words.
     pub reason: String,
     /// The frame every pose is in.
+    #[schema(value_type = String)]
     pub frame: &'static str,
     pub object: Option<ObjectInfo>,
     pub diagnostics: Diagnostics,

@@ -439,7 +439,7 @@ pub fn log_request(
 }
 
 /// Where the server spent a request's time [ms].
-#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq, utoipa::ToSchema)]
 pub struct ServerTimings {
     pub queue_ms: f64,
     pub decode_ms: f64,
@@ -449,7 +449,7 @@ pub struct ServerTimings {
 
 /// The answer: the planner's JSON model (as `graspd plan --json` prints it)
 /// plus what the server adds.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct PlanReply {
     #[serde(flatten)]
     pub plan: Plan,

@@ -4,7 +4,11 @@
 /// `bytes` fields as standard base64 strings.
 pub mod base64 {
     use base64::Engine;
-    use serde::{Deserialize, Deserializer};
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(data: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&base64::engine::general_purpose::STANDARD.encode(data))
+    }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
         let s = String::deserialize(d)?;
@@ -16,9 +20,17 @@ pub mod base64 {
 
 /// `Codec` fields as `"none"`, `"zstd"` or `"lz4"`.
 pub mod codec {
-    use serde::{Deserialize, Deserializer};
+    use serde::{Deserialize, Deserializer, Serializer};
 
     use crate::service::proto::Codec;
+
+    pub fn serialize<S: Serializer>(codec: &i32, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(match Codec::try_from(*codec) {
+            Ok(Codec::Zstd) => "zstd",
+            Ok(Codec::Lz4) => "lz4",
+            _ => "none",
+        })
+    }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<i32, D::Error> {
         let s = String::deserialize(d)?;
@@ -35,19 +47,45 @@ pub mod codec {
     }
 }
 
+/// The codec names the JSON form accepts (case-insensitive; `""` is `none`).
+#[derive(utoipa::ToSchema)]
+#[schema(as = Codec)]
+#[allow(
+    dead_code,
+    reason = "a schema only: `codec::deserialize` parses the names"
+)]
+pub enum CodecName {
+    #[schema(rename = "none")]
+    None,
+    #[schema(rename = "zstd")]
+    Zstd,
+    #[schema(rename = "lz4")]
+    Lz4,
+}
+
 /// `POST /v1/plan` as JSON: the fields of `grasp.v1.PlanRequest`, with each
 /// oneof member as an optional top-level key (the proto3 JSON mapping's
 /// shape), bytes as base64 and codecs as names.
-#[derive(Debug, serde::Deserialize)]
+#[derive(Debug, serde::Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = PlanRequest)]
 pub struct PlanRequestJson {
+    /// The robot profile to plan for (`GET /v1/robots`).
     #[serde(default)]
+    #[schema(required = true)]
     pub robot_id: String,
+    /// Names the request in the answer and the log (else `x-request-id`, or made up).
     #[serde(default)]
     pub request_id: String,
+    /// The cloud, one of `point_cloud`, `quantized`, `depth`: a
+    /// sensor_msgs/PointCloud2 with FLOAT32 x, y, z ...
     pub point_cloud: Option<proto::PointCloud2>,
+    /// ... or int16 x, y, z at `scale_m` (6 bytes a point) ...
     pub quantized: Option<proto::QuantizedCloud>,
+    /// ... or a depth image with its camera's K.
     pub depth: Option<proto::DepthImage>,
+    /// Where the sensor was, one of `joint_state` (the robot's forward
+    /// kinematics) or `world_from_sensor`.
     pub joint_state: Option<proto::JointState>,
     pub world_from_sensor: Option<proto::Pose>,
 }

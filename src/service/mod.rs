@@ -12,6 +12,7 @@ pub mod grpc;
 pub mod http;
 pub mod json;
 pub mod metrics;
+pub mod openapi;
 pub mod pool;
 pub mod tls;
 
