@@ -1299,3 +1299,71 @@ async fn the_openapi_document_is_served_and_describes_the_answers() {
     );
     server.stop().await;
 }
+
+/// gRPC calls whose message stops half way (the frame header promises more
+/// than is sent, the stream left open): each is answered DEADLINE_EXCEEDED
+/// after `connections.body_timeout_s`, none takes a worker, and a robot is
+/// answered meanwhile.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn grpc_messages_that_stop_half_way_end_after_the_body_timeout() {
+    let mut config = small_config();
+    config.connections.body_timeout_s = 0.5;
+    let server = Server::start(config).await;
+    let addr = server.addr;
+    let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let (client, conn) = h2::client::handshake(tcp).await.unwrap();
+    tokio::spawn(conn);
+    use prost::Message;
+    let message = proto::PlanRequest::encode_to_vec(&posed(
+        "bottle",
+        Encoding::Quantized,
+        Codec::Zstd,
+        "half",
+    ));
+    let started = std::time::Instant::now();
+    let mut calls = Vec::new();
+    for _ in 0..4 {
+        let mut c = client.clone().ready().await.unwrap();
+        let req = http::Request::post(format!("http://{addr}/grasp.v1.GraspPlanner/Plan"))
+            .header("content-type", "application/grpc")
+            .header("te", "trailers")
+            .body(())
+            .unwrap();
+        let (response, mut stream) = c.send_request(req, false).unwrap();
+        let mut frame = vec![0u8];
+        frame.extend_from_slice(&(message.len() as u32).to_be_bytes());
+        frame.extend_from_slice(&message[..message.len() / 2]);
+        stream.send_data(frame.into(), false).unwrap();
+        calls.push((response, stream));
+    }
+    let ms = robot_plans(&server, 10).await;
+    for (response, _stream) in calls {
+        let response = tokio::time::timeout(Duration::from_secs(5), response)
+            .await
+            .expect("a half-sent call is answered")
+            .unwrap();
+        let waited = started.elapsed();
+        let (head, mut body) = response.into_parts();
+        // grpc-status in the headers (trailers-only answer) or the trailers.
+        let status = match head.headers.get("grpc-status") {
+            Some(s) => s.to_str().unwrap().to_string(),
+            None => {
+                while body.data().await.is_some() {}
+                let trailers = body.trailers().await.unwrap().unwrap();
+                trailers["grpc-status"].to_str().unwrap().to_string()
+            }
+        };
+        assert_eq!(status, (tonic::Code::DeadlineExceeded as i32).to_string());
+        assert!(
+            waited >= Duration::from_millis(500),
+            "answered after {waited:?}"
+        );
+    }
+    eprintln!(
+        "half-sent gRPC messages: 4 answered DEADLINE_EXCEEDED after the 0.5 s body timeout; robot median {:.1} ms",
+        ms[ms.len() / 2]
+    );
+    assert_eq!(metric(&server, "graspd_requests_running").await, 0.0);
+    assert_eq!(metric(&server, "graspd_requests_waiting").await, 0.0);
+    server.stop().await;
+}

@@ -1,7 +1,11 @@
 //! The gRPC adapter: decode the proto, call [`core::plan`], encode. Thin.
+//! And the body deadline in front of every gRPC route ([`body_deadline`]).
 
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::Arc;
-use std::time::Instant;
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
 
 use tonic::{Request, Response, Status};
 
@@ -100,5 +104,64 @@ impl GraspPlanner for GrpcService {
             .find(|r| r.id == id)
             .ok_or(ServiceError::UnknownRobot(id))?;
         Ok(Response::new(core::robot_to_proto(robot)))
+    }
+}
+
+/// Every gRPC request's body must arrive within
+/// `connections.body_timeout_s` of its headers: a message that stops half
+/// way (its frame promising more than is sent, the stream left open) is
+/// answered DEADLINE_EXCEEDED then, instead of holding its stream — and the
+/// connection, which is not idle — for good. It never reaches a worker.
+pub async fn body_deadline(
+    axum::extract::State(after): axum::extract::State<Duration>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    let req = req.map(|inner| {
+        axum::body::Body::new(TimedBody {
+            inner,
+            deadline: Box::pin(tokio::time::sleep(after)),
+            after,
+        })
+    });
+    next.run(req).await
+}
+
+/// A request body that fails with DEADLINE_EXCEEDED if it has not ended
+/// when its deadline passes (checked only while the body is being read).
+struct TimedBody {
+    inner: axum::body::Body,
+    deadline: Pin<Box<tokio::time::Sleep>>,
+    after: Duration,
+}
+
+impl http_body::Body for TimedBody {
+    type Data = axum::body::Bytes;
+    type Error = axum::BoxError;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+        let this = &mut *self;
+        if let Poll::Ready(frame) = Pin::new(&mut this.inner).poll_frame(cx) {
+            return Poll::Ready(frame.map(|f| f.map_err(Into::into)));
+        }
+        if this.deadline.as_mut().poll(cx).is_ready() {
+            let status = Status::deadline_exceeded(format!(
+                "request message: not received within connections.body_timeout_s = {} s",
+                this.after.as_secs_f64()
+            ));
+            return Poll::Ready(Some(Err(Box::new(status))));
+        }
+        Poll::Pending
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.inner.size_hint()
     }
 }

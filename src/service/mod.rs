@@ -139,6 +139,10 @@ pub async fn run(
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .into_axum_router()
+        .layer(axum::middleware::from_fn_with_state(
+            state.body_timeout,
+            grpc::body_deadline,
+        ))
         .merge(http::router(Arc::clone(&state)));
     state.ready.store(true, Ordering::SeqCst);
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
