@@ -1,5 +1,6 @@
 # Sourced by the CI scripts that need a live graspd: `start_serve GRASPD
-# WORK [ARGS...]` runs `graspd serve ARGS` on a free port of 127.0.0.1 (one worker) with
+# WORK [ARGS...]` runs `graspd serve ARGS` on a free port of 127.0.0.1 (one worker, or
+# $GRASPD_WORKERS; 0 = one per core) with
 # its stdout in WORK/serve.out and its log in WORK/serve.err, waits for the
 # address it prints, and sets $server (the pid) and $addr. `stop_serve`
 # ends it; scripts call it from their EXIT trap.
@@ -8,7 +9,7 @@ addr=""
 start_serve() {
   local graspd=$1 work=$2
   shift 2
-  "$graspd" serve --listen 127.0.0.1:0 --workers 1 "$@" > "$work/serve.out" 2> "$work/serve.err" &
+  "$graspd" serve --listen 127.0.0.1:0 --workers "${GRASPD_WORKERS:-1}" "$@" > "$work/serve.out" 2> "$work/serve.err" &
   server=$!
   for _ in $(seq 200); do
     addr=$(sed -n 's/^graspd listening on //p' "$work/serve.out")

@@ -100,6 +100,10 @@ pub struct PoolConfig {
     pub per_robot_limit: usize,
     /// Retry-After sent with an overload refusal [s].
     pub retry_after_s: u32,
+    /// Added to the planner threads' nice value (Linux; 0–19): under
+    /// overload the threads that admit and refuse requests get the cores
+    /// first, so refusals stay fast and admission keeps up.
+    pub worker_nice: i32,
 }
 
 impl Default for PoolConfig {
@@ -109,6 +113,7 @@ impl Default for PoolConfig {
             queue_capacity: 32,
             per_robot_limit: 8,
             retry_after_s: 1,
+            worker_nice: 5,
         }
     }
 }
@@ -470,6 +475,12 @@ impl ServiceConfig {
                 self.pool.workers
             ));
         }
+        if !(0..=19).contains(&self.pool.worker_nice) {
+            return Err(format!(
+                "pool.worker_nice: {} is not a nice increment in 0..=19",
+                self.pool.worker_nice
+            ));
+        }
         if self.pool.per_robot_limit == 0 {
             return Err("pool.per_robot_limit: must be at least 1".into());
         }
@@ -542,6 +553,8 @@ mod tests {
             .unwrap_err()
             .contains("flange_from_sensor or camera_link"));
         assert!(toml::from_str::<ServiceConfig>("[pool]\nworkerz = 2\n").is_err());
+        let c: ServiceConfig = toml::from_str("[pool]\nworker_nice = 20\n").unwrap();
+        assert!(c.profiles().unwrap_err().contains("pool.worker_nice: 20"));
     }
 
     #[test]

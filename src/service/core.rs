@@ -506,9 +506,15 @@ pub async fn plan(
     let panic_id = state.panic_request_id.clone();
     let robot_id = req.robot_id.clone();
     let request_id = req.request_id.clone();
-    let rx = state.pool.submit(&robot_id, deadline, move || {
-        work(&profile, &req, &limits, panic_id.as_deref())
-    })?;
+    let rx = state
+        .pool
+        .submit(&robot_id, deadline, move || {
+            work(&profile, &req, &limits, panic_id.as_deref())
+        })
+        .inspect_err(|_| {
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            state.metrics.refused(&robot_id, ms);
+        })?;
     let done = match deadline {
         Some(d) => {
             let left = d.saturating_duration_since(Instant::now());

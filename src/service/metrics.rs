@@ -13,8 +13,9 @@ use prometheus::{
 use super::pool::PoolStats;
 
 /// Seconds: 0.5 ms to 10 s.
-const BUCKETS: [f64; 14] = [
-    0.0005, 0.001, 0.002, 0.004, 0.006, 0.008, 0.012, 0.02, 0.035, 0.06, 0.1, 0.25, 1.0, 10.0,
+const BUCKETS: [f64; 16] = [
+    0.0001, 0.00025, 0.0005, 0.001, 0.002, 0.004, 0.006, 0.008, 0.012, 0.02, 0.035, 0.06, 0.1,
+    0.25, 1.0, 10.0,
 ];
 
 pub struct Metrics {
@@ -134,6 +135,15 @@ impl Metrics {
                 .with_label_values(&[stage, self.robot(robot), outcome])
                 .observe(ms / 1e3);
         }
+    }
+
+    /// A request refused at admission (overload, the robot's share or
+    /// rate), `ms` after it reached the handler: stage `total`, outcome
+    /// `refused`.
+    pub fn refused(&self, robot: &str, ms: f64) {
+        self.durations
+            .with_label_values(&["total", self.robot(robot), "refused"])
+            .observe(ms / 1e3);
     }
 
     /// `n` cloud bytes received in `encoding`.

@@ -101,6 +101,7 @@ pub async fn run(
                 queue_capacity: config.pool.queue_capacity,
                 per_robot_limit: config.pool.per_robot_limit,
                 retry_after_s: config.pool.retry_after_s,
+                worker_nice: config.pool.worker_nice,
             },
             config.shares()?,
         ),

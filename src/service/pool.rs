@@ -28,6 +28,8 @@ pub struct PoolLimits {
     /// Jobs one robot may have admitted, waiting or running.
     pub per_robot_limit: usize,
     pub retry_after_s: u32,
+    /// Added to the planner threads' nice value (Linux; 0 = as the process).
+    pub worker_nice: i32,
 }
 
 /// One robot's share of the pool.
@@ -153,7 +155,10 @@ impl<T: Send + 'static> Pool<T> {
                 let shared = Arc::clone(&shared);
                 std::thread::Builder::new()
                     .name(format!("graspd-plan-{k}"))
-                    .spawn(move || worker(&shared))
+                    .spawn(move || {
+                        lower_priority(limits.worker_nice);
+                        worker(&shared)
+                    })
                     .expect("spawning a planner thread")
             })
             .collect();
@@ -372,6 +377,29 @@ fn worker<T>(shared: &Shared<T>) {
     }
 }
 
+/// Raises the calling thread's nice value by `by` (Linux: nice is per
+/// thread): planners then yield the cores to the threads that admit and
+/// refuse requests, so a refusal is answered at once even when every
+/// planner is busy. Not being allowed is logged, not fatal.
+fn lower_priority(by: i32) {
+    if by == 0 {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and get/setpriority take plain integers and touch no
+    // memory of ours.
+    unsafe {
+        let tid = libc::gettid() as libc::id_t;
+        let now = libc::getpriority(libc::PRIO_PROCESS, tid);
+        if libc::setpriority(libc::PRIO_PROCESS, tid, (now + by).clamp(-20, 19)) != 0 {
+            tracing::warn!(
+                by,
+                "pool.worker_nice: could not change the planner threads' priority"
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -382,7 +410,26 @@ mod tests {
             queue_capacity: queue,
             per_robot_limit: per_robot,
             retry_after_s: 1,
+            worker_nice: 0,
         }
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn planner_threads_run_nicer_by_worker_nice() {
+        // SAFETY: plain integer calls, as in `lower_priority`.
+        let nice =
+            || unsafe { libc::getpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t) };
+        let here = nice();
+        let pool: Pool<i32> = Pool::start(PoolLimits {
+            worker_nice: 3,
+            ..limits(1, 2, 2)
+        });
+        let rx = pool.submit("a", None, move || Ok(nice())).unwrap();
+        let there = rx.blocking_recv().unwrap().unwrap().value;
+        assert_eq!(there, (here + 3).min(19));
+        assert_eq!(nice(), here, "the caller's thread is untouched");
+        pool.shutdown();
     }
 
     #[test]
