@@ -918,11 +918,11 @@ async fn idle_and_slow_header_connections_are_closed_while_a_robot_is_answered()
     config.connections.header_timeout_s = 1.0;
     let server = Server::start(config).await;
     let addr = server.addr;
-    // 300 connections that send nothing, 50 that send a request line and
+    // 1000 connections that send nothing, 50 that send a request line and
     // then a header byte every 200 ms (slowloris).
     let hostile = tokio::task::spawn_blocking(move || {
         use std::io::Write;
-        let idle: Vec<_> = (0..300)
+        let idle: Vec<_> = (0..1000)
             .map(|_| std::net::TcpStream::connect(addr).unwrap())
             .collect();
         let mut slow: Vec<_> = (0..50)
@@ -944,7 +944,7 @@ async fn idle_and_slow_header_connections_are_closed_while_a_robot_is_answered()
     });
     let ms = robot_plans(&server, 20).await;
     eprintln!(
-        "robot beside 300 idle + 50 slowloris connections: median {:.1} ms, max {:.1} ms",
+        "robot beside 1000 idle + 50 slowloris connections: median {:.1} ms, max {:.1} ms",
         ms[ms.len() / 2],
         ms[ms.len() - 1]
     );
@@ -963,7 +963,7 @@ async fn idle_and_slow_header_connections_are_closed_while_a_robot_is_answered()
     })
     .await
     .unwrap();
-    assert_eq!(closed, (300, 50));
+    assert_eq!(closed, (1000, 50));
     robot_plans(&server, 3).await;
     server.stop().await;
 }
@@ -1365,5 +1365,64 @@ async fn grpc_messages_that_stop_half_way_end_after_the_body_timeout() {
     );
     assert_eq!(metric(&server, "graspd_requests_running").await, 0.0);
     assert_eq!(metric(&server, "graspd_requests_waiting").await, 0.0);
+    server.stop().await;
+}
+
+/// Open descriptors of this process (Linux), or `None`.
+fn open_fds() -> Option<usize> {
+    std::fs::read_dir("/proc/self/fd").ok().map(|d| d.count())
+}
+
+/// A flood of new connections — four threads connecting and hanging up as
+/// fast as they can, some after half a request — while a robot plans: the
+/// robot is answered, and afterwards the server holds no more descriptors
+/// than before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flood_of_new_connections_leaves_a_robot_answered_and_no_descriptors() {
+    let server = Server::start(small_config()).await;
+    let addr = server.addr;
+    robot_plans(&server, 2).await;
+    let before = open_fds();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flood: Vec<_> = (0..4)
+        .map(|k| {
+            let stop = std::sync::Arc::clone(&stop);
+            std::thread::spawn(move || {
+                use std::io::Write;
+                let mut n = 0usize;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    if let Ok(mut s) = std::net::TcpStream::connect(addr) {
+                        if (n + k) % 3 == 0 {
+                            let _ = s.write_all(b"POST /v1/plan HTTP/1.1\r\nHost: g");
+                        }
+                        n += 1;
+                    }
+                }
+                n
+            })
+        })
+        .collect();
+    let ms = robot_plans(&server, 20).await;
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let opened: usize = flood.into_iter().map(|t| t.join().unwrap()).sum();
+    eprintln!(
+        "robot beside a flood of {opened} new connections: median {:.1} ms, max {:.1} ms",
+        ms[ms.len() / 2],
+        ms[ms.len() - 1]
+    );
+    assert!(opened > 100, "the flood ran ({opened} connections)");
+    // The server lets go of every flooded connection.
+    let mut after = open_fds();
+    for _ in 0..50 {
+        if after <= before.map(|b| b + 4) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        after = open_fds();
+    }
+    if let (Some(b), Some(a)) = (before, after) {
+        assert!(a <= b + 4, "descriptors {b} before the flood, {a} after");
+    }
+    robot_plans(&server, 2).await;
     server.stop().await;
 }
