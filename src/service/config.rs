@@ -156,8 +156,8 @@ pub struct ConnectionsConfig {
     pub header_timeout_s: f64,
     /// Largest request head: HTTP/1 headers, HTTP/2 header list [bytes].
     pub max_header_bytes: usize,
-    /// HTTP: a request's body must arrive within this of its headers [s]
-    /// (gRPC calls are bounded by their deadline).
+    /// A request's body must arrive within this of its headers [s]: HTTP
+    /// answers 408, gRPC DEADLINE_EXCEEDED.
     pub body_timeout_s: f64,
     /// HTTP/2: streams (requests) one connection may have open at once.
     pub max_streams_per_connection: u32,
