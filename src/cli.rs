@@ -166,6 +166,12 @@ enum Command {
         /// depth edges, 1 % dropouts).
         #[arg(long, value_enum, default_value_t = SensorArg::Kinect)]
         sensor: SensorArg,
+        /// For `--families`: the arm's error, `MM,DEG` — σ of each position
+        /// component [mm] and of each rotation component about the TCP [°],
+        /// drawn per episode and applied to graspd's grasp and the
+        /// baseline's alike (hand-eye calibration, joint offsets). Default 0,0.
+        #[arg(long, value_parser = parse_execution_error, default_value = "0,0")]
+        execution_error: crate::sim::judge::ExecutionError,
         /// Planner configuration (TOML) for `--families`.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -342,12 +348,19 @@ pub fn main() -> ExitCode {
             lying,
             families,
             sensor,
+            execution_error,
             config,
             json,
         } => match (families, config) {
-            (Some(families), config) => {
-                run_families(families, poses, seed, sensor, config.as_deref(), json)
-            }
+            (Some(families), config) => run_families(
+                families,
+                poses,
+                seed,
+                sensor,
+                execution_error,
+                config.as_deref(),
+                json,
+            ),
             (None, Some(_)) => Err(
                 "--config: applies with --families; the arm benchmark plans with the UR5 profile's own configuration"
                     .into(),
@@ -391,11 +404,32 @@ fn run_arm_bench(
     Ok(())
 }
 
+/// `--execution-error MM,DEG`: two finite, non-negative numbers, at most
+/// 50 mm and 30° (beyond that no grasp is meant to survive).
+fn parse_execution_error(s: &str) -> Result<crate::sim::judge::ExecutionError, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{s:?} is not MM,DEG (two numbers)"))?;
+    match v[..] {
+        [mm, deg] if (0.0..=50.0).contains(&mm) && (0.0..=30.0).contains(&deg) => {
+            Ok(crate::sim::judge::ExecutionError {
+                position_m: mm / 1000.0,
+                angle_rad: deg.to_radians(),
+            })
+        }
+        [_, _] => Err(format!("{s:?}: MM must be in 0..=50 and DEG in 0..=30")),
+        _ => Err(format!("{s:?} is not MM,DEG (two numbers)")),
+    }
+}
+
 fn run_families(
     families: Vec<String>,
     episodes: usize,
     seed: u64,
     sensor: SensorArg,
+    error: crate::sim::judge::ExecutionError,
     config: Option<&Path>,
     json: bool,
 ) -> Result<(), String> {
@@ -412,7 +446,7 @@ fn run_families(
     } else {
         families
     };
-    let rows = crate::sim::families::run(&families, episodes, seed, &config, sensor)?;
+    let rows = crate::sim::families::run(&families, episodes, seed, &config, sensor, error)?;
     if json {
         println!(
             "{}",

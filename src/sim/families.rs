@@ -15,7 +15,7 @@ use nalgebra::{Isometry3, Matrix2, Point3, SymmetricEigen, UnitQuaternion, Vecto
 use serde::Serialize;
 
 use super::bench::count;
-use super::judge::{judge, Failure};
+use super::judge::{judge, ExecutionError, Failure};
 use super::mesh::Mesh;
 use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
 use crate::cloud::PointCloud;
@@ -538,6 +538,7 @@ pub fn run(
     seed: u64,
     config: &PlannerConfig,
     sensor: Sensor,
+    error: ExecutionError,
 ) -> Result<Vec<FamilyRow>, String> {
     let mut ycb = Vec::new();
     if families.iter().any(|f| f.starts_with("ycb")) {
@@ -581,7 +582,10 @@ pub fn run(
             };
             let mut pose = camera_pose(&target, distance, elevation, azimuth);
             let first = camera.render(&scene, &pose);
+            // The arm's error, the same draw for graspd and the baseline.
+            let arm = SplitMix64::new(seed ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407));
             if let Some(g) = naive_grasp(&first, &pose, config) {
+                let g = error.apply(&g, &mut arm.clone());
                 if judge(&scene, &g, &config.gripper).holds_at(0.5) {
                     row.baseline_held += 1;
                 }
@@ -595,7 +599,11 @@ pub fn run(
                 match &plan.outcome {
                     Outcome::Grasp { grasp, .. } => {
                         row.grasped += 1;
-                        let j = judge(&scene, grasp, &config.gripper);
+                        let j = judge(
+                            &scene,
+                            &error.apply(grasp, &mut arm.clone()),
+                            &config.gripper,
+                        );
                         if j.holds_at(0.5) {
                             if view == 1 {
                                 row.held_1 += 1;

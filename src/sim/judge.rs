@@ -17,11 +17,12 @@
 //! grip is away from the centre of mass, carried by the pads' torsional
 //! friction; `min_mu` is the largest of the three.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 use super::scene::Scene;
 use crate::planner::config::GripperConfig;
-use crate::planner::Grasp;
+use crate::planner::geom::SplitMix64;
+use crate::planner::{Grasp, Pose};
 
 /// GraspNet-1Billion's friction grid.
 pub const MU_GRID: [f64; 6] = [0.2, 0.4, 0.6, 0.8, 1.0, 1.2];
@@ -71,6 +72,46 @@ impl Judgement {
     /// Holds at friction `mu` (that μ or better).
     pub fn holds_at(&self, mu: f64) -> bool {
         self.failure.is_none() && self.min_mu <= mu
+    }
+}
+
+/// An arm that does not put the hand exactly where it was told: hand-eye
+/// calibration, joint offsets, a camera's depth bias. Each of the three
+/// position components and of the three components of a rotation vector
+/// about the TCP is drawn from a normal of this σ; the pre-grasp moves with
+/// the grasp. Zero (the default) judges the grasp as planned.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ExecutionError {
+    /// σ of each position component [m].
+    pub position_m: f64,
+    /// σ of each rotation-vector component [rad].
+    pub angle_rad: f64,
+}
+
+impl ExecutionError {
+    /// `grasp` as the arm executes it, with this error drawn from `rng`.
+    pub fn apply(&self, grasp: &Grasp, rng: &mut SplitMix64) -> Grasp {
+        if *self == Self::default() {
+            return grasp.clone();
+        }
+        let mut draw = |s: f64| Vector3::new(rng.normal(), rng.normal(), rng.normal()) * s;
+        let (dt, dr) = (draw(self.position_m), draw(self.angle_rad));
+        let turn = UnitQuaternion::from_scaled_axis(dr);
+        let tcp = grasp.world_from_tcp();
+        let at = Point3::from(tcp.translation.vector + dt);
+        let rot = turn * tcp.rotation;
+        let pre = Point3::from(grasp.pre_grasp.position);
+        let pre = at + turn * (pre - Point3::from(tcp.translation.vector));
+        let pose = Pose::from(&Isometry3::from_parts(at.coords.into(), rot));
+        Grasp {
+            position: pose.position,
+            orientation: pose.orientation,
+            pre_grasp: Pose {
+                position: [pre.x, pre.y, pre.z],
+                orientation: pose.orientation,
+            },
+            ..grasp.clone()
+        }
     }
 }
 
@@ -231,9 +272,8 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::planner::Pose;
     use crate::sim::Shape;
-    use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+    use nalgebra::{Matrix3, Rotation3, Translation3};
 
     /// A grasp with closing axis `x`, approach `z`, TCP at `p`.
     fn grasp(p: [f64; 3], x: Vector3<f64>, z: Vector3<f64>, opening: f64) -> Grasp {
@@ -397,5 +437,35 @@ mod tests {
         let j = judge(&scene, &g, &gripper());
         assert_eq!(j.failure, None, "{j:?}");
         assert!(j.min_mu < 0.2, "{j:?}");
+    }
+
+    #[test]
+    fn an_execution_error_moves_the_hand_rigidly_and_none_leaves_it() {
+        let g = grasp([0.0, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
+        let mut rng = SplitMix64::new(7);
+        let same = ExecutionError::default().apply(&g, &mut rng);
+        assert_eq!(
+            (same.position, same.orientation),
+            (g.position, g.orientation)
+        );
+        let error = ExecutionError {
+            position_m: 0.003,
+            angle_rad: 2f64.to_radians(),
+        };
+        let (mut moved, mut turned) = (0.0, 0.0);
+        for _ in 0..200 {
+            let e = error.apply(&g, &mut rng);
+            let (a, b) = (g.world_from_tcp(), e.world_from_tcp());
+            moved += (b.translation.vector - a.translation.vector).norm() / 200.0;
+            turned += a.rotation.angle_to(&b.rotation) / 200.0;
+            // The pre-grasp stays on the (turned) approach, as far back.
+            let back = b.inverse() * Point3::from(e.pre_grasp.position);
+            assert!((back - Point3::new(0.0, 0.0, -0.1)).norm() < 1e-9, "{back}");
+            assert_eq!(e.opening_m, g.opening_m);
+        }
+        // The mean length of a 3-D normal vector of σ is about 1.6 σ.
+        assert!((0.0035..0.0060).contains(&moved), "{moved}");
+        let turned_deg = turned.to_degrees();
+        assert!((2.5..4.0).contains(&turned_deg), "{turned_deg}");
     }
 }
