@@ -61,6 +61,67 @@ fn a_two_centimetre_block_seen_from_45_degrees_is_grasped_from_above() {
     }
 }
 
+/// Lowers a grasp (and its pre-grasp) by `dz` along the world's z: an arm
+/// that ends up that much low.
+fn lowered(grasp: &graspd::planner::Grasp, dz: f64) -> graspd::planner::Grasp {
+    let mut g = grasp.clone();
+    g.position[2] -= dz;
+    g.pre_grasp.position[2] -= dz;
+    g
+}
+
+#[test]
+fn a_low_block_is_gripped_with_a_margin_over_the_table() {
+    // A 2.5 cm block from above: without the margin the fingertips stop at
+    // the bare table clearance (5 mm), and an arm 6 mm low puts them into
+    // the table; with it they stop higher and the grasp still holds.
+    let scene = Scene::tabletop_at(
+        &Shape::Box {
+            x: 0.03,
+            y: 0.04,
+            z: 0.025,
+        },
+        [0.4, 0.0],
+        0.3,
+    );
+    let pose = seen_from(Point3::new(0.4, 0.0, 0.0125), 0.6, 50.0);
+    let cloud = camera().render(&scene, &pose);
+    let grasp_with = |margin: f64| {
+        let mut config = PlannerConfig::default();
+        config.approach.table_margin_m = margin;
+        let p = plan(&cloud, &pose, &config);
+        let Outcome::Grasp { grasp, .. } = p.outcome else {
+            panic!("margin {margin}: {} ({})", p.outcome.name(), p.reason);
+        };
+        let j = judge(&scene, &grasp, &config.gripper);
+        assert!(
+            j.holds_at(0.5),
+            "margin {margin}: {j:?} ({})",
+            grasp.approach
+        );
+        (grasp, config)
+    };
+    let (bare, config) = grasp_with(0.0);
+    let low = judge(&scene, &lowered(&bare, 0.006), &config.gripper);
+    assert_eq!(
+        low.failure,
+        Some(graspd::sim::judge::Failure::Table),
+        "without the margin, 6 mm low: {low:?} ({})",
+        bare.approach
+    );
+    let (kept, config) = grasp_with(PlannerConfig::default().approach.table_margin_m);
+    assert!(
+        kept.position[2] > bare.position[2] + 0.002,
+        "{kept:?} vs {bare:?}"
+    );
+    let low = judge(&scene, &lowered(&kept, 0.006), &config.gripper);
+    assert!(
+        low.holds_at(0.5),
+        "with the margin, 6 mm low: {low:?} ({})",
+        kept.approach
+    );
+}
+
 /// A 14 cm box (too wide for the gripper) on the optical axis, a can 17 cm
 /// beside it, seen from 40° above: the scene, the view and its cloud.
 fn box_and_can() -> (Scene, nalgebra::Isometry3<f64>, graspd::cloud::PointCloud) {

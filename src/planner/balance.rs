@@ -439,7 +439,7 @@ pub fn evaluate(
     // The extra opening belongs on the far side: the hand moves towards it,
     // keeping the clearance on the seen side.
     let far = if along > 0.0 { -1.0 } else { 1.0 };
-    let placed = |opening_m: f64| {
+    let placed = |opening_m: f64, margin_m: f64| {
         let slack = ((opening_m - window.width_max_m) / 2.0 - g.clearance_m).max(0.0);
         let shift = if config.approach.unseen_shift {
             (unseen * window.width_max_m / 2.0).min(slack)
@@ -450,38 +450,32 @@ pub fn evaluate(
             x_center_m: window.x_center_m + far * shift,
             ..window.clone()
         };
-        place(&moved, &x, opening_m, obstacles, config)
+        place(&moved, &x, opening_m, margin_m, obstacles, config)
     };
-    let (hand, verdict) = if wide {
-        match placed(g.max_opening_m) {
-            (hand, Verdict::Accepted) => (hand, Verdict::Accepted),
-            _ => placed(tight),
-        }
-    } else {
-        placed(tight)
-    };
-    let mut contact_tilt_rad = 0.0;
-    let mut verdict = verdict;
     let a = &config.approach;
-    // The points under each pad, once for both contact checks.
-    let pads = (verdict == Verdict::Accepted && (a.contact_depths || a.contact_tilt))
-        .then(|| Pads::under(&hand, object, config));
-    if let (Some(pads), true) = (&pads, a.contact_depths) {
-        if let Some(gap) = contact_depth_gap(pads) {
-            if gap > config.search.z_diff_max_m {
-                verdict = Verdict::XozFailed { z_diff_m: gap };
+    // The hand placed with `margin_m` over the table, fully open where it
+    // can be, and the checks on its contacts; whether the margin raised it.
+    let attempt = |margin_m: f64| {
+        let (hand, verdict, raised) = if wide {
+            match placed(g.max_opening_m, margin_m) {
+                placed @ (_, Verdict::Accepted, _) => placed,
+                _ => placed(tight, margin_m),
             }
+        } else {
+            placed(tight, margin_m)
+        };
+        let (verdict, contact_tilt_rad) = contact_checks(&hand, verdict, object, obstacles, config);
+        (hand, verdict, contact_tilt_rad, raised)
+    };
+    // The margin is a preference: where the raised hand's pads no longer
+    // hold (a thin disc's rounded edge, a wedge's slant), the bare clearance.
+    let (hand, verdict, contact_tilt_rad) = match attempt(a.table_margin_m) {
+        (_, verdict, _, true) if verdict != Verdict::Accepted => {
+            let (hand, verdict, tilt, _) = attempt(0.0);
+            (hand, verdict, tilt)
         }
-    }
-    if let (Some(pads), true, Verdict::Accepted) = (&pads, a.contact_tilt, &verdict) {
-        let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
-        contact_tilt_rad = contact_tilt(&hand, pads, table, config).unwrap_or(0.0);
-        if contact_tilt_rad > config.approach.max_contact_tilt_rad {
-            verdict = Verdict::ContactSlanted {
-                tilt_rad: contact_tilt_rad,
-            };
-        }
-    }
+        (hand, verdict, tilt, _) => (hand, verdict, tilt),
+    };
     Evaluated {
         window,
         xoz: Some(x),
@@ -489,6 +483,40 @@ pub fn evaluate(
         verdict,
         contact_tilt_rad,
     }
+}
+
+/// Stage G on the contacts of a placed hand (`contact_depths`) and the
+/// tilt of the surface each pad meets (`contact_tilt`): the verdict after
+/// them, and the tilt [rad] (0 when not measured).
+fn contact_checks(
+    hand: &HandInObject,
+    verdict: Verdict,
+    object: &[Point3<f64>],
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+) -> (Verdict, f64) {
+    let a = &config.approach;
+    if verdict != Verdict::Accepted || !(a.contact_depths || a.contact_tilt) {
+        return (verdict, 0.0);
+    }
+    // The points under each pad, once for both contact checks.
+    let pads = Pads::under(hand, object, config);
+    if a.contact_depths {
+        if let Some(gap) = contact_depth_gap(&pads) {
+            if gap > config.search.z_diff_max_m {
+                return (Verdict::XozFailed { z_diff_m: gap }, 0.0);
+            }
+        }
+    }
+    if !a.contact_tilt {
+        return (verdict, 0.0);
+    }
+    let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
+    let tilt_rad = contact_tilt(hand, &pads, table, config).unwrap_or(0.0);
+    if tilt_rad > a.max_contact_tilt_rad {
+        return (Verdict::ContactSlanted { tilt_rad }, tilt_rad);
+    }
+    (verdict, tilt_rad)
 }
 
 /// The points under each pad of a hand (its width along Y, its length
@@ -703,30 +731,14 @@ fn place(
     window: &Window,
     x: &Xoz,
     opening_m: f64,
+    margin_m: f64,
     obstacles: &Obstacles<'_>,
     config: &PlannerConfig,
-) -> (HandInObject, Verdict) {
+) -> (HandInObject, Verdict, bool) {
     let g = &config.gripper;
     let silhouette = (x.z1_m + x.z2_m) / 2.0;
     let palm = x.z_front_m + g.clearance_m;
     let mut tcp_z = palm - g.finger_depth_m / 2.0;
-    if config.approach.stop_above_table {
-        if let Some(lift) = table_lift(
-            &HandInObject {
-                tcp: [window.x_center_m, window.y_center_m, tcp_z],
-                opening_m,
-            },
-            obstacles,
-            config,
-        ) {
-            tcp_z += lift;
-        }
-    }
-    let hand = HandInObject {
-        tcp: [window.x_center_m, window.y_center_m, tcp_z],
-        opening_m,
-    };
-    let tip = tcp_z - g.finger_depth_m / 2.0;
     // The pads must reach where the sides are widest, or a round side meets
     // only the fingertips' edge, at a slant. (No margin past it: 5 mm cost
     // lying cylinders, whose axis lies a finger depth down, 5 of 50 held
@@ -736,20 +748,46 @@ fn place(
     } else {
         silhouette
     };
+    let mut raised = false;
+    if config.approach.stop_above_table {
+        let at = |z: f64| HandInObject {
+            tcp: [window.x_center_m, window.y_center_m, z],
+            opening_m,
+        };
+        let clearance = config.collision.table_clearance_m;
+        if let Some(lift) = table_lift(&at(tcp_z), obstacles, config, clearance) {
+            tcp_z += lift;
+        }
+        // Then a margin over the bare clearance, while it leaves the pads
+        // at least half of the way they had down the sides.
+        if margin_m > 0.0 {
+            if let Some(more) = table_lift(&at(tcp_z), obstacles, config, clearance + margin_m) {
+                let room = reach - (tcp_z - g.finger_depth_m / 2.0);
+                let up = more.min(room / 2.0).max(0.0);
+                tcp_z += up;
+                raised = up > 0.0;
+            }
+        }
+    }
+    let hand = HandInObject {
+        tcp: [window.x_center_m, window.y_center_m, tcp_z],
+        opening_m,
+    };
+    let tip = tcp_z - g.finger_depth_m / 2.0;
     if tip > reach {
         let verdict = Verdict::FingersTooShort {
             needed_m: palm - reach,
         };
-        return (hand, verdict);
+        return (hand, verdict, raised);
     }
     if let Some(shadow) = obstacles.shadow {
         let fraction = occluded_fraction(&hand, shadow, obstacles.world_from_object, config);
         if fraction > 0.5 {
-            return (hand, Verdict::Occluded { fraction });
+            return (hand, Verdict::Occluded { fraction }, raised);
         }
     }
     let verdict = check_hand(&hand, obstacles, config);
-    (hand, verdict)
+    (hand, verdict, raised)
 }
 
 /// Axis-aligned box in the object frame.
@@ -840,6 +878,7 @@ fn table_lift(
     hand: &HandInObject,
     obstacles: &Obstacles<'_>,
     config: &PlannerConfig,
+    clearance_m: f64,
 ) -> Option<f64> {
     let table = obstacles.table?;
     let rise = table
@@ -853,7 +892,7 @@ fn table_lift(
         .flat_map(|b| b.corners().collect::<Vec<_>>())
         .map(|c| table.distance(&(obstacles.world_from_object * c)))
         .fold(f64::INFINITY, f64::min);
-    let short = config.collision.table_clearance_m - lowest;
+    let short = clearance_m - lowest;
     (short > 0.0).then(|| (short + 1e-6) / rise)
 }
 

@@ -374,6 +374,12 @@ pub struct ApproachConfig {
     /// of it (it is backed off along the approach) as long as the pads
     /// still reach the sides; the paper rejects the window.
     pub stop_above_table: bool,
+    /// Where the fingertips end up near the table, the hand rises up to this
+    /// much more above `collision.table_clearance_m` [m] — by at most half
+    /// of what is left between the tips and the depth they must reach — so
+    /// that an arm a few millimetres off does not put them into the table.
+    /// 0 keeps the tips at the bare clearance.
+    pub table_margin_m: f64,
     /// Reject a window when more than half of a pad's face lies in the
     /// object's shadow (behind what the sensor saw, along its rays): there
     /// the object may go on unseen and the pad would land on it. The paper
@@ -456,6 +462,7 @@ impl Default for ApproachConfig {
             both_axes: true,
             reach_band: true,
             stop_above_table: true,
+            table_margin_m: 0.005,
             occlusion_check: true,
             unseen_opening: 1.0,
             unseen_shift: true,
@@ -486,6 +493,7 @@ impl ApproachConfig {
             both_axes: false,
             reach_band: false,
             stop_above_table: false,
+            table_margin_m: 0.0,
             occlusion_check: false,
             unseen_opening: 0.0,
             unseen_shift: false,
@@ -688,6 +696,7 @@ impl PlannerConfig {
         non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
         non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
         non_negative("approach.unseen_opening", a.unseen_opening, 10.0)?;
+        non_negative("approach.table_margin_m", a.table_margin_m, 0.1)?;
         non_negative(
             "approach.lever_weight_rad_per_m",
             a.lever_weight_rad_per_m,
