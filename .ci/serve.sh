@@ -3,9 +3,11 @@
 # $GRASPD_WORKERS; 0 = one per core) with
 # its stdout in WORK/serve.out and its log in WORK/serve.err, waits for the
 # address it prints, and sets $server (the pid) and $addr. `stop_serve`
-# ends it; scripts call it from their EXIT trap.
+# ends it. Sourcing also makes $work, a fresh temporary directory, and an
+# EXIT trap that stops the server and removes $work.
 server=""
 addr=""
+work=$(mktemp -d)
 start_serve() {
   local graspd=$1 work=$2
   shift 2
@@ -24,3 +26,8 @@ stop_serve() {
   if [ -n "$server" ]; then kill "$server" 2>/dev/null || true; wait "$server" 2>/dev/null || true; fi
   server=""
 }
+serve_cleanup() {
+  stop_serve
+  rm -rf "$work"
+}
+trap serve_cleanup EXIT

@@ -11,13 +11,7 @@ if ! command -v promtool > /dev/null; then
   apt-get update -qq
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq prometheus > /dev/null
 fi
-work=$(mktemp -d)
-. .ci/serve.sh
-cleanup() {
-  stop_serve
-  rm -rf "$work"
-}
-trap cleanup EXIT
+. .ci/serve.sh   # $work, and the EXIT trap that stops graspd and removes it
 start_serve "$graspd" "$work"
 "$graspd" call --addr "$addr" --synthetic bottle > /dev/null 2>&1
 "$graspd" call --addr "$addr" --synthetic can --http > /dev/null 2>&1

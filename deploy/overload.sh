@@ -14,13 +14,7 @@ cd "$(dirname "$0")/.."
 graspd=${1:?usage: $0 PATH/TO/graspd [FACTOR] [SECONDS]}
 factor=${2:-3}
 seconds=${3:-10}
-work=$(mktemp -d)
-. .ci/serve.sh
-cleanup() {
-  stop_serve
-  rm -rf "$work"
-}
-trap cleanup EXIT
+. .ci/serve.sh   # $work, and the EXIT trap that stops graspd and removes it
 GRASPD_WORKERS=0 start_serve "$graspd" "$work"
 "$graspd" load --addr "$addr" --concurrency 8 --duration "$seconds" --json > "$work/capacity.json"
 rate=$(python3 -c "import json; print(round($factor * json.load(open('$work/capacity.json'))['achieved_rate_per_s']))")

@@ -13,13 +13,7 @@ graspd=${1:?usage: $0 PATH/TO/graspd SECONDS RATE [STEP]}
 seconds=${2:?seconds}
 rate=${3:?rate}
 step=${4:-$(( seconds >= 100 ? 10 : 1 ))}
-work=$(mktemp -d)
-. .ci/serve.sh
-cleanup() {
-  stop_serve
-  rm -rf "$work"
-}
-trap cleanup EXIT
+. .ci/serve.sh   # $work, and the EXIT trap that stops graspd and removes it
 start_serve "$graspd" "$work"
 "$graspd" load --addr "$addr" --rate "$rate" --duration "$seconds" --json > "$work/load.json" &
 load=$!

@@ -11,13 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 graspd=${1:?usage: $0 PATH/TO/graspd [MAX_EXAMPLES]}
 examples=${2:-50}
-work=$(mktemp -d)
-. .ci/serve.sh
-cleanup() {
-  stop_serve
-  rm -rf "$work"
-}
-trap cleanup EXIT
+. .ci/serve.sh   # $work, and the EXIT trap that stops graspd and removes it
 python3 -m venv "$work/venv"
 "$work/venv/bin/pip" install --quiet --disable-pip-version-check -r deploy/openapi/requirements.txt
 "$graspd" call --synthetic bottle --encoding quantized --print-request > "$work/bottle.json"
