@@ -756,57 +756,11 @@ fn dechunk(mut b: &[u8]) -> Option<Vec<u8>> {
     }
 }
 
-/// The JSON form of a request for `POST /v1/plan` (bytes as base64).
-pub fn plan_request_json(req: &proto::PlanRequest) -> serde_json::Value {
-    use base64::Engine;
-    use proto::plan_request::{Cloud, SensorPose};
-    let b64 = |d: &[u8]| base64::engine::general_purpose::STANDARD.encode(d);
-    let codec = |c: i32| match proto::Codec::try_from(c) {
-        Ok(proto::Codec::Zstd) => "zstd",
-        Ok(proto::Codec::Lz4) => "lz4",
-        _ => "none",
-    };
-    let v3 = |v: &Option<proto::Vector3>| {
-        v.as_ref()
-            .map(|v| serde_json::json!({"x": v.x, "y": v.y, "z": v.z}))
-    };
-    let mut j = serde_json::json!({ "robot_id": req.robot_id, "request_id": req.request_id });
-    match &req.cloud {
-        Some(Cloud::PointCloud(p)) => {
-            j["point_cloud"] = serde_json::json!({
-                "height": p.height, "width": p.width, "is_bigendian": p.is_bigendian, "point_step": p.point_step,
-                "row_step": p.row_step, "is_dense": p.is_dense, "codec": codec(p.codec), "data": b64(&p.data),
-                "fields": p.fields.iter().map(|f| serde_json::json!({"name": f.name, "offset": f.offset, "datatype": f.datatype, "count": f.count})).collect::<Vec<_>>(),
-            })
-        }
-        Some(Cloud::Quantized(q)) => {
-            j["quantized"] = serde_json::json!({
-                "height": q.height, "width": q.width, "scale_m": q.scale_m, "origin": v3(&q.origin),
-                "codec": codec(q.codec), "data": b64(&q.data),
-            })
-        }
-        Some(Cloud::Depth(d)) => {
-            j["depth"] = serde_json::json!({
-                "width": d.width, "height": d.height, "encoding": d.encoding, "is_bigendian": d.is_bigendian, "step": d.step,
-                "codec": codec(d.codec), "data": b64(&d.data),
-                "camera_info": d.camera_info.as_ref().map(|c| serde_json::json!({"k": c.k, "distortion_model": c.distortion_model, "d": c.d})),
-            })
-        }
-        None => {}
-    }
-    match &req.sensor_pose {
-        Some(SensorPose::JointState(js)) => {
-            j["joint_state"] = serde_json::json!({"name": js.name, "position": js.position})
-        }
-        Some(SensorPose::WorldFromSensor(p)) => {
-            j["world_from_sensor"] = serde_json::json!({
-                "position": v3(&p.position),
-                "orientation": p.orientation.as_ref().map(|q| serde_json::json!({"x": q.x, "y": q.y, "z": q.z, "w": q.w})),
-            })
-        }
-        None => {}
-    }
-    j
+/// The JSON form of a request for `POST /v1/plan`: the derived Serialize
+/// of the proto messages writes bytes as base64 and codecs by name, as the
+/// server reads them.
+pub fn plan_request_json(req: &proto::PlanRequest) -> crate::service::json::PlanRequestJson {
+    req.into()
 }
 
 /// The loop's view of a `PlanResponse`, so that the simulator's closed loop

@@ -66,7 +66,7 @@ pub enum CodecName {
 /// `POST /v1/plan` as JSON: the fields of `grasp.v1.PlanRequest`, with each
 /// oneof member as an optional top-level key (the proto3 JSON mapping's
 /// shape), bytes as base64 and codecs as names.
-#[derive(Debug, serde::Deserialize, utoipa::ToSchema)]
+#[derive(Debug, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(as = PlanRequest)]
 pub struct PlanRequestJson {
@@ -79,19 +79,52 @@ pub struct PlanRequestJson {
     pub request_id: String,
     /// The cloud, one of `point_cloud`, `quantized`, `depth`: a
     /// sensor_msgs/PointCloud2 with FLOAT32 x, y, z ...
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub point_cloud: Option<proto::PointCloud2>,
     /// ... or int16 x, y, z at `scale_m` (6 bytes a point) ...
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub quantized: Option<proto::QuantizedCloud>,
     /// ... or a depth image with its camera's K.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub depth: Option<proto::DepthImage>,
     /// Where the sensor was, one of `joint_state` (the robot's forward
     /// kinematics) or `world_from_sensor`.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub joint_state: Option<proto::JointState>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub world_from_sensor: Option<proto::Pose>,
 }
 
 use crate::service::error::ServiceError;
 use crate::service::proto;
+
+/// A gRPC request in its JSON form (what `graspd call --http` posts).
+impl From<&proto::PlanRequest> for PlanRequestJson {
+    fn from(req: &proto::PlanRequest) -> Self {
+        use proto::plan_request::{Cloud, SensorPose};
+        let mut j = PlanRequestJson {
+            robot_id: req.robot_id.clone(),
+            request_id: req.request_id.clone(),
+            point_cloud: None,
+            quantized: None,
+            depth: None,
+            joint_state: None,
+            world_from_sensor: None,
+        };
+        match req.cloud.clone() {
+            Some(Cloud::PointCloud(p)) => j.point_cloud = Some(p),
+            Some(Cloud::Quantized(q)) => j.quantized = Some(q),
+            Some(Cloud::Depth(d)) => j.depth = Some(d),
+            None => {}
+        }
+        match req.sensor_pose.clone() {
+            Some(SensorPose::JointState(s)) => j.joint_state = Some(s),
+            Some(SensorPose::WorldFromSensor(p)) => j.world_from_sensor = Some(p),
+            None => {}
+        }
+        j
+    }
+}
 
 impl TryFrom<PlanRequestJson> for proto::PlanRequest {
     type Error = ServiceError;
