@@ -501,9 +501,19 @@ fn foot_hidden(
     })
 }
 
+/// How many of a floating cluster's voxels must lie over a lower point of a
+/// standing cluster for it to join that cluster. A stereo cloud's veil of
+/// depth noise hovering 1–3 cm beyond a mug's rim touched it with 2 of its
+/// 26 voxels and, joined, made the mug 1.2 cm taller and 1.2 cm longer and
+/// ungraspable (`table_scene_mug_stereo_textured`); a teddy's head over its
+/// body touches with 100 and more, bottle tops over their split sides with
+/// 11 and more.
+const MIN_OVERHANG_CONTACT: usize = 5;
+
 /// Clusters that do not stand on the table, each joined to the standing
 /// cluster with the most of its points over a lower point of that cluster
-/// (within `cluster_tolerance_m` across the table); see
+/// (within `cluster_tolerance_m` across the table), at least
+/// [`MIN_OVERHANG_CONTACT`] of them; see
 /// [`IsolateConfig::merge_overhangs`]. Largest first again.
 fn merge_overhangs(
     mut clusters: Vec<Vec<usize>>,
@@ -564,6 +574,7 @@ fn merge_overhangs(
         }
         into[f] = votes
             .into_iter()
+            .filter(|&(_, n)| n >= MIN_OVERHANG_CONTACT)
             .max_by_key(|&(s, n)| (n, std::cmp::Reverse(s)))
             .map(|(s, _)| s);
     }
