@@ -734,6 +734,37 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_arm_far_off_holds_fewer_blocks_and_the_same_error_repeats() {
+        let blocks = ["blocks".to_string()];
+        let config = PlannerConfig::default();
+        let run = |error| run(&blocks, 8, 3, &config, Sensor::Kinect, error).unwrap();
+        let exact = run(ExecutionError::default());
+        assert!(exact[0].held_2 >= 7, "{:?}", exact[0]);
+        // 15 mm and 10° (σ per axis) is far more than any grasp of a
+        // 1.5–6 cm block survives every time.
+        let far = ExecutionError {
+            position_m: 0.015,
+            angle_rad: 10f64.to_radians(),
+        };
+        let off = run(far);
+        assert!(
+            off[0].held_2 < exact[0].held_2,
+            "{:?} vs {:?}",
+            off[0],
+            exact[0]
+        );
+        assert!(off[0].baseline_held <= exact[0].baseline_held);
+        // The same episodes (the error has its own random stream): graspd
+        // answers as often, and a second run draws the same errors.
+        assert_eq!(off[0].grasped, exact[0].grasped);
+        let again = run(far);
+        assert_eq!(
+            (again[0].held_2, again[0].baseline_held),
+            (off[0].held_2, off[0].baseline_held)
+        );
+    }
+
+    #[test]
     fn a_mug_is_hollow_with_a_floor_and_a_handle_with_a_hole() {
         let (r, h, wall) = (0.04, 0.09, 0.005);
         let m = mug(r, h, wall, 0.0, [0.03, 0.01, 0.05]);
