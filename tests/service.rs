@@ -1093,20 +1093,10 @@ async fn rapid_reset_streams_admit_nothing_and_a_robot_is_answered() {
         ms[ms.len() / 2]
     );
     assert!(sent > 0);
-    // Streams cancelled before their message admit no job: the pool is idle.
-    let (status, _, body) = server.http("GET", "/metrics", vec![], vec![]).await;
-    assert_eq!(status, 200);
-    let metrics = String::from_utf8(body).unwrap();
-    let gauge = |name: &str| {
-        metrics
-            .lines()
-            .find(|l| l.starts_with(name))
-            .and_then(|l| l.rsplit(' ').next())
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or_else(|| panic!("{name} in /metrics"))
-    };
-    assert_eq!(gauge("graspd_requests_waiting"), 0.0);
-    assert_eq!(gauge("graspd_requests_running"), 0.0);
+    // Streams cancelled before their message admit no job: the pool is idle
+    // (a gauge missing from /metrics reads NaN and fails too).
+    assert_eq!(metric(&server, "graspd_requests_waiting").await, 0.0);
+    assert_eq!(metric(&server, "graspd_requests_running").await, 0.0);
     robot_plans(&server, 2).await;
     server.stop().await;
 }
