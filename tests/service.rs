@@ -988,7 +988,9 @@ async fn connections_past_the_cap_are_closed_on_accept() {
         std::thread::sleep(Duration::from_millis(200));
         let mut extra = std::net::TcpStream::connect(addr).unwrap();
         let _ = extra.write_all(b"GET /readyz HTTP/1.1\r\nHost: graspd\r\n\r\n");
-        (held, closed_by_server(&extra, Duration::from_secs(2)))
+        // The server accepts in order and refuses at accept. A 2 s wait
+        // failed once with CI running beside fuzzing and benchmarks: 10 s.
+        (held, closed_by_server(&extra, Duration::from_secs(10)))
     })
     .await
     .unwrap();
