@@ -556,6 +556,13 @@ async fn occupy_worker(
     busy
 }
 
+/// The tests that open connections by the thousand (idle, slowloris, a
+/// flood of new ones) and the one that counts a server's connections run
+/// one at a time: side by side in one process, a flood's thousands of
+/// loopback connections made the cap test's refused connection wait past
+/// 10 s and the flood test's descriptor count miss, now and then.
+static CONNECTION_FLOODS: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 async fn metric(server: &Server, name: &str) -> f64 {
     let (_, _, body) = server.http("GET", "/metrics", vec![], vec![]).await;
     let text = String::from_utf8(body).unwrap();
@@ -914,6 +921,7 @@ async fn robot_plans(server: &Server, n: usize) -> Vec<f64> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn idle_and_slow_header_connections_are_closed_while_a_robot_is_answered() {
+    let _alone = CONNECTION_FLOODS.lock().await;
     let mut config = small_config();
     config.connections.header_timeout_s = 1.0;
     let server = Server::start(config).await;
@@ -970,6 +978,7 @@ async fn idle_and_slow_header_connections_are_closed_while_a_robot_is_answered()
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn connections_past_the_cap_are_closed_on_accept() {
+    let _alone = CONNECTION_FLOODS.lock().await;
     let mut config = small_config();
     config.connections.max_connections = 8;
     config.connections.header_timeout_s = 30.0;
@@ -1371,6 +1380,7 @@ fn open_fds() -> Option<usize> {
 /// than before.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_flood_of_new_connections_leaves_a_robot_answered_and_no_descriptors() {
+    let _alone = CONNECTION_FLOODS.lock().await;
     let server = Server::start(small_config()).await;
     let addr = server.addr;
     robot_plans(&server, 2).await;
