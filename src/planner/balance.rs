@@ -887,23 +887,23 @@ fn table_lift(
     if rise < 0.2 {
         return None;
     }
-    let lowest = swept_hand(hand, config)
-        .iter()
-        .flat_map(|b| b.corners().collect::<Vec<_>>())
-        .map(|c| table.distance(&(obstacles.world_from_object * c)))
-        .fold(f64::INFINITY, f64::min);
-    let short = clearance_m - lowest;
+    let short = clearance_m - lowest_over(table, &swept_hand(hand, config), obstacles);
     (short > 0.0).then(|| (short + 1e-6) / rise)
+}
+
+/// The height of the lowest corner of `boxes` (object frame) over the table.
+fn lowest_over(table: &Plane, boxes: &[ObjBox], obstacles: &Obstacles<'_>) -> f64 {
+    boxes
+        .iter()
+        .flat_map(ObjBox::corners)
+        .map(|c| table.distance(&(obstacles.world_from_object * c)))
+        .fold(f64::INFINITY, f64::min)
 }
 
 fn check_hand(hand: &HandInObject, obstacles: &Obstacles<'_>, config: &PlannerConfig) -> Verdict {
     let boxes = swept_hand(hand, config);
     if let Some(table) = obstacles.table {
-        let lowest = boxes
-            .iter()
-            .flat_map(|b| b.corners().collect::<Vec<_>>())
-            .map(|c| table.distance(&(obstacles.world_from_object * c)))
-            .fold(f64::INFINITY, f64::min);
+        let lowest = lowest_over(table, &boxes, obstacles);
         if lowest < config.collision.table_clearance_m {
             return Verdict::Table {
                 below_m: config.collision.table_clearance_m - lowest,
