@@ -248,3 +248,48 @@ fn a_block_walled_in_on_every_side_is_no_grasp_not_a_next_view() {
         grasp.opening_m
     );
 }
+
+#[test]
+fn a_tall_box_seen_from_low_is_gripped_near_its_middle() {
+    // A cereal-box shape, 21 cm tall, its wide face towards a camera 32°
+    // above the table: whatever closes across its 6 cm puts one pad behind
+    // it, in its shadow. Rejecting every window whose pad is more than half
+    // hidden (the rule before `approach.max_occluded`) leaves none from
+    // above; ranked by the hidden share instead, the middle wins.
+    let mut old = PlannerConfig::default();
+    old.approach.max_occluded = 0.5;
+    old.approach.occluded_weight_rad = 0.0;
+    let config = PlannerConfig::default();
+    for yaw in [80.0f64, 90.0, 100.0] {
+        let centre = [0.45, 0.0];
+        let scene = Scene::tabletop_at(
+            &Shape::Box {
+                x: 0.16,
+                y: 0.06,
+                z: 0.21,
+            },
+            centre,
+            yaw.to_radians(),
+        );
+        let pose = seen_from(Point3::new(0.45, 0.0, 0.1), 0.72, 32.0);
+        let cloud = camera().render(&scene, &pose);
+        let before = plan(&cloud, &pose, &old);
+        assert!(
+            !matches!(before.outcome, Outcome::Grasp { .. }),
+            "yaw {yaw}: the old occlusion rule was expected to leave no grasp: {}",
+            before.reason
+        );
+        let p = plan(&cloud, &pose, &config);
+        let Outcome::Grasp { grasp, .. } = &p.outcome else {
+            panic!("yaw {yaw}: {} ({})", p.outcome.name(), p.reason);
+        };
+        let off = (grasp.position[0] - centre[0]).hypot(grasp.position[1] - centre[1]);
+        assert!(
+            off < 0.02,
+            "yaw {yaw}: {off:.3} m off the middle ({})",
+            p.reason
+        );
+        let j = judge(&scene, grasp, &config.gripper);
+        assert!(j.holds_at(0.5), "yaw {yaw}: {j:?} ({})", p.reason);
+    }
+}

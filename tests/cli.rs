@@ -57,7 +57,16 @@ fn synthetic_default_prints_the_json_model() {
 
 #[test]
 fn next_view_json_has_the_sensor_pose() {
-    let (ok, out, err) = graspd(&["plan", "--synthetic", "box", "--json"]);
+    // The paper's planner on the box, as in its Table I: a next view (the
+    // default grasps it from above).
+    let (ok, out, err) = graspd(&[
+        "plan",
+        "--synthetic",
+        "box",
+        "--config",
+        "examples/paper.toml",
+        "--json",
+    ]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["outcome"], "next_view");

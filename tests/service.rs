@@ -384,14 +384,20 @@ async fn overload_refuses_some_and_answers_every_other_correctly() {
     config.pool.per_robot_limit = 100;
     let server = Server::start(config).await;
     // Two objects with different answers (VGA, so each takes the single
-    // worker a few ms); each request carries its own id. Clients connect
-    // first, then all fire at once.
-    let objects = ["bottle", "box"];
+    // worker a few ms): a bottle, grasped, and a box wider than the
+    // gripper opens every way, a next view. Each request carries its own
+    // id. Clients connect first, then all fire at once.
+    let objects = ["bottle", "wide_box"];
+    let wide_box = Shape::Box {
+        x: 0.15,
+        y: 0.15,
+        z: 0.20,
+    };
     let views: Vec<(PointCloud, Isometry3<f64>)> = objects
         .iter()
         .map(|o| {
             let v = tabletop_view(
-                Shape::builtin(o).unwrap(),
+                Shape::builtin(o).unwrap_or_else(|| wide_box.clone()),
                 0.0,
                 0.7,
                 30f64.to_radians(),

@@ -301,6 +301,8 @@ pub struct Evaluated {
     /// The larger pad's contact tilt [rad] ([`contact_tilt`]; 0 where not
     /// estimated).
     pub contact_tilt_rad: f64,
+    /// The larger share of a pad hidden behind the object from the sensor.
+    pub occluded: f64,
 }
 
 /// The target as the sensor saw it: per direction from the sensor (bins
@@ -401,6 +403,7 @@ pub fn evaluate(
         hand: None,
         verdict,
         contact_tilt_rad: 0.0,
+        occluded: 0.0,
     };
     if window.delta_rad > config.search.max_delta_rad {
         let delta_rad = window.delta_rad;
@@ -456,32 +459,27 @@ pub fn evaluate(
     // The hand placed with `margin_m` over the table, fully open where it
     // can be, and the checks on its contacts; whether the margin raised it.
     let attempt = |margin_m: f64| {
-        let (hand, verdict, raised) = if wide {
-            match placed(g.max_opening_m, margin_m) {
-                placed @ (_, Verdict::Accepted, _) => placed,
-                _ => placed(tight, margin_m),
-            }
-        } else {
-            placed(tight, margin_m)
-        };
-        let (verdict, contact_tilt_rad) = contact_checks(&hand, verdict, object, obstacles, config);
-        (hand, verdict, contact_tilt_rad, raised)
+        let mut p = placed(if wide { g.max_opening_m } else { tight }, margin_m);
+        if wide && p.verdict != Verdict::Accepted {
+            p = placed(tight, margin_m);
+        }
+        let (verdict, contact_tilt_rad) =
+            contact_checks(&p.hand, p.verdict, object, obstacles, config);
+        (Placed { verdict, ..p }, contact_tilt_rad)
     };
     // The margin is a preference: where the raised hand's pads no longer
     // hold (a thin disc's rounded edge, a wedge's slant), the bare clearance.
-    let (hand, verdict, contact_tilt_rad) = match attempt(a.table_margin_m) {
-        (_, verdict, _, true) if verdict != Verdict::Accepted => {
-            let (hand, verdict, tilt, _) = attempt(0.0);
-            (hand, verdict, tilt)
-        }
-        (hand, verdict, tilt, _) => (hand, verdict, tilt),
+    let (p, contact_tilt_rad) = match attempt(a.table_margin_m) {
+        (p, _) if p.raised && p.verdict != Verdict::Accepted => attempt(0.0),
+        first => first,
     };
     Evaluated {
         window,
         xoz: Some(x),
-        hand: Some(hand),
-        verdict,
+        hand: Some(p.hand),
+        verdict: p.verdict,
         contact_tilt_rad,
+        occluded: p.occluded,
     }
 }
 
@@ -734,7 +732,7 @@ fn place(
     margin_m: f64,
     obstacles: &Obstacles<'_>,
     config: &PlannerConfig,
-) -> (HandInObject, Verdict, bool) {
+) -> Placed {
     let g = &config.gripper;
     let silhouette = (x.z1_m + x.z2_m) / 2.0;
     let palm = x.z_front_m + g.clearance_m;
@@ -773,21 +771,36 @@ fn place(
         tcp: [window.x_center_m, window.y_center_m, tcp_z],
         opening_m,
     };
+    let placed = |verdict, occluded| Placed {
+        hand,
+        verdict,
+        raised,
+        occluded,
+    };
     let tip = tcp_z - g.finger_depth_m / 2.0;
     if tip > reach {
         let verdict = Verdict::FingersTooShort {
             needed_m: palm - reach,
         };
-        return (hand, verdict, raised);
+        return placed(verdict, 0.0);
     }
-    if let Some(shadow) = obstacles.shadow {
-        let fraction = occluded_fraction(&hand, shadow, obstacles.world_from_object, config);
-        if fraction > 0.5 {
-            return (hand, Verdict::Occluded { fraction }, raised);
-        }
+    let occluded = obstacles.shadow.map_or(0.0, |shadow| {
+        occluded_fraction(&hand, shadow, obstacles.world_from_object, config)
+    });
+    if occluded > config.approach.max_occluded {
+        return placed(Verdict::Occluded { fraction: occluded }, occluded);
     }
-    let verdict = check_hand(&hand, obstacles, config);
-    (hand, verdict, raised)
+    placed(check_hand(&hand, obstacles, config), occluded)
+}
+
+/// A hand placed for a window ([`place`]).
+struct Placed {
+    hand: HandInObject,
+    verdict: Verdict,
+    /// Whether the table margin raised it.
+    raised: bool,
+    /// The larger share of a pad's face hidden from the sensor.
+    occluded: f64,
 }
 
 /// Axis-aligned box in the object frame.

@@ -380,11 +380,21 @@ pub struct ApproachConfig {
     /// that an arm a few millimetres off does not put them into the table.
     /// 0 keeps the tips at the bare clearance.
     pub table_margin_m: f64,
-    /// Reject a window when more than half of a pad's face lies in the
-    /// object's shadow (behind what the sensor saw, along its rays): there
-    /// the object may go on unseen and the pad would land on it. The paper
-    /// trusts the contour.
+    /// Weigh where the pads would close against what the sensor saw: the
+    /// share of a pad's face in the object's shadow (behind what the sensor
+    /// saw, along its rays), where the object may go on unseen and the pad
+    /// would land on it. Windows hidden past `max_occluded` are rejected,
+    /// the rest ranked by `occluded_weight_rad`. The paper trusts the
+    /// contour.
     pub occlusion_check: bool,
+    /// The largest hidden share of a pad kept (`occlusion_check`), 0–1.
+    /// 1 keeps every window and leaves it to the ranking: behind a tall box
+    /// seen from the side every pad beyond its far face is hidden, and
+    /// rejecting them left grasps 5 cm off the centre of mass that slipped.
+    /// 0.5 was the rule before (docs/planner.md).
+    pub max_occluded: f64,
+    /// Ranking: score per unit of the larger pad's hidden share [rad].
+    pub occluded_weight_rad: f64,
     /// Open wider when the closing axis runs along the view: by this times
     /// |X · s| times the seen width (s towards the sensor). A round object
     /// seen at a slant reaches farther on its hidden side than the contour
@@ -464,6 +474,8 @@ impl Default for ApproachConfig {
             stop_above_table: true,
             table_margin_m: 0.005,
             occlusion_check: true,
+            max_occluded: 1.0,
+            occluded_weight_rad: 0.3,
             unseen_opening: 1.0,
             unseen_shift: true,
             open_wide: true,
@@ -495,6 +507,8 @@ impl ApproachConfig {
             stop_above_table: false,
             table_margin_m: 0.0,
             occlusion_check: false,
+            max_occluded: 1.0,
+            occluded_weight_rad: 0.0,
             unseen_opening: 0.0,
             unseen_shift: false,
             open_wide: false,
@@ -704,6 +718,8 @@ impl PlannerConfig {
         )?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
         non_negative("approach.width_weight_rad", a.width_weight_rad, 100.0)?;
+        non_negative("approach.max_occluded", a.max_occluded, 1.0)?;
+        non_negative("approach.occluded_weight_rad", a.occluded_weight_rad, 100.0)?;
         positive(
             "approach.max_contact_tilt_rad",
             a.max_contact_tilt_rad,

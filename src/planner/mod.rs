@@ -388,7 +388,8 @@ fn search_target(
                 + a.tilt_weight_rad * tilt
                 + a.level_weight_rad * slope
                 + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
-                + a.contact_tilt_weight * e.contact_tilt_rad;
+                + a.contact_tilt_weight * e.contact_tilt_rad
+                + a.occluded_weight_rad * e.occluded;
             ranked.push((frames.len(), k, score));
         }
         d.frames_searched += 1;
