@@ -69,7 +69,7 @@ def main():
     cases = [
         # (what, method, path, body, headers, status, outcome)
         ("a grasp", "post", "/v1/plan", bottle, json_headers, 200, "grasp"),
-        ("a next view", "post", "/v1/plan", load("box"), json_headers, 200, "next_view"),
+        ("a next view", "post", "/v1/plan", load("milk"), json_headers, 200, "next_view"),
         ("no object", "post", "/v1/plan", json.dumps(table_only()).encode(), json_headers, 200, "no_object"),
         ("an unknown robot", "post", "/v1/plan", json.dumps(wrong_robot).encode(), json_headers, 404, None),
         ("an unknown field", "post", "/v1/plan", b'{"robot": "ur5"}', json_headers, 400, None),

@@ -14,8 +14,12 @@ examples=${2:-50}
 . .ci/serve.sh   # $work, and the EXIT trap that stops graspd and removes it
 python3 -m venv "$work/venv"
 "$work/venv/bin/pip" install --quiet --disable-pip-version-check -r deploy/openapi/requirements.txt
-"$graspd" call --synthetic bottle --encoding quantized --print-request > "$work/bottle.json"
-"$graspd" call --synthetic box --encoding depth --print-request > "$work/box.json"
+# A grasp (the synthetic bottle, 16-bit depth) and a next view (the shared
+# milk carton, whose graspable run is shorter than the hand; quantized).
+data=${GRASPD_DATA:-../shared/data}
+"$graspd" call --synthetic bottle --encoding depth --print-request > "$work/bottle.json"
+"$graspd" call "$data/clouds/milk.pcd" --world-from-sensor 0,0,0,0,0,0,1 \
+  --encoding quantized --print-request > "$work/milk.json"
 "$graspd" openapi > "$work/openapi.json"
 start_serve "$graspd" "$work"
 python3 -c "import urllib.request,sys; sys.stdout.write(urllib.request.urlopen('http://$addr/openapi.json').read().decode() + '\n')" > "$work/served.json"
