@@ -303,6 +303,9 @@ pub struct Evaluated {
     pub contact_tilt_rad: f64,
     /// The larger share of a pad hidden behind the object from the sensor.
     pub occluded: f64,
+    /// The lowest corner of the swept hand over the table [m] (infinite
+    /// without a table).
+    pub over_table_m: f64,
 }
 
 /// The target as the sensor saw it: per direction from the sensor (bins
@@ -404,6 +407,7 @@ pub fn evaluate(
         verdict,
         contact_tilt_rad: 0.0,
         occluded: 0.0,
+        over_table_m: f64::INFINITY,
     };
     if window.delta_rad > config.search.max_delta_rad {
         let delta_rad = window.delta_rad;
@@ -480,6 +484,9 @@ pub fn evaluate(
         verdict: p.verdict,
         contact_tilt_rad,
         occluded: p.occluded,
+        over_table_m: obstacles.table.map_or(f64::INFINITY, |table| {
+            lowest_over(table, &swept_hand(&p.hand, config), obstacles)
+        }),
     }
 }
 

@@ -395,6 +395,14 @@ pub struct ApproachConfig {
     pub max_occluded: f64,
     /// Ranking: score per unit of the larger pad's hidden share [rad].
     pub occluded_weight_rad: f64,
+    /// Ranking: score for a hand whose lowest corner ends up near the
+    /// table, growing linearly from 0 at `collision.table_clearance_m` +
+    /// `table_margin_m` over it to this at the table (half of it at the
+    /// bare clearance, with the defaults) [rad]. Of two
+    /// ways to grip a low object, the one whose fingertips stay higher (from
+    /// above rather than tilted, whose lower tip corner reaches down) is
+    /// the one an arm a few millimetres off does not put into the table.
+    pub table_weight_rad: f64,
     /// Open wider when the closing axis runs along the view: by this times
     /// |X · s| times the seen width (s towards the sensor). A round object
     /// seen at a slant reaches farther on its hidden side than the contour
@@ -476,6 +484,7 @@ impl Default for ApproachConfig {
             occlusion_check: true,
             max_occluded: 1.0,
             occluded_weight_rad: 0.3,
+            table_weight_rad: 0.6,
             unseen_opening: 1.0,
             unseen_shift: true,
             open_wide: true,
@@ -509,6 +518,7 @@ impl ApproachConfig {
             occlusion_check: false,
             max_occluded: 1.0,
             occluded_weight_rad: 0.0,
+            table_weight_rad: 0.0,
             unseen_opening: 0.0,
             unseen_shift: false,
             open_wide: false,
@@ -720,6 +730,7 @@ impl PlannerConfig {
         non_negative("approach.width_weight_rad", a.width_weight_rad, 100.0)?;
         non_negative("approach.max_occluded", a.max_occluded, 1.0)?;
         non_negative("approach.occluded_weight_rad", a.occluded_weight_rad, 100.0)?;
+        non_negative("approach.table_weight_rad", a.table_weight_rad, 100.0)?;
         positive(
             "approach.max_contact_tilt_rad",
             a.max_contact_tilt_rad,

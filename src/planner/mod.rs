@@ -368,6 +368,16 @@ fn search_target(
         let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);
         let slope = fr.x().dot(up).abs();
         let a = &config.approach;
+        // 0 with the lowest corner at the clearance and the margin over the
+        // table or higher, growing linearly to 1 at the table.
+        let wanted_m = config.collision.table_clearance_m + a.table_margin_m;
+        let near_table = |over_m: f64| {
+            if wanted_m > 0.0 {
+                ((wanted_m - over_m) / wanted_m).clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        };
         for (k, e) in f.evaluated.iter().enumerate() {
             if e.verdict != Verdict::Accepted {
                 continue;
@@ -389,7 +399,8 @@ fn search_target(
                 + a.level_weight_rad * slope
                 + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
                 + a.contact_tilt_weight * e.contact_tilt_rad
-                + a.occluded_weight_rad * e.occluded;
+                + a.occluded_weight_rad * e.occluded
+                + a.table_weight_rad * near_table(e.over_table_m);
             ranked.push((frames.len(), k, score));
         }
         d.frames_searched += 1;

@@ -765,6 +765,29 @@ mod tests {
     }
 
     #[test]
+    fn ranking_by_table_clearance_keeps_more_small_toys_under_arm_error() {
+        // Ducks and teddies 4–11 cm, some 2 cm tall: tilted frames put a
+        // fingertip corner lowest, and an arm 3 mm / 1.5° off (σ) puts it
+        // into the table; ranking by the lowest corner's height prefers
+        // the grasps that stay clear.
+        let toys = ["toys".to_string()];
+        let error = ExecutionError {
+            position_m: 0.003,
+            angle_rad: 1.5f64.to_radians(),
+        };
+        let run = |config: &PlannerConfig| {
+            run(&toys, 40, 1, config, Sensor::Kinect, error).unwrap()[0].held_2
+        };
+        let mut flat = PlannerConfig::default();
+        flat.approach.table_weight_rad = 0.0;
+        let (with, without) = (run(&PlannerConfig::default()), run(&flat));
+        assert!(
+            with > without,
+            "{with} held with the table term, {without} without"
+        );
+    }
+
+    #[test]
     fn a_mug_is_hollow_with_a_floor_and_a_handle_with_a_hole() {
         let (r, h, wall) = (0.04, 0.09, 0.005);
         let m = mug(r, h, wall, 0.0, [0.03, 0.01, 0.05]);
