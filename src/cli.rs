@@ -57,7 +57,8 @@ enum Command {
     /// (latency from each request's intended send time) or closed loop.
     Load {
         /// Server address; several, comma-separated (or a name resolving to
-        /// several), are balanced over, UNAVAILABLE retried (3 times in all).
+        /// several), are balanced over, UNAVAILABLE (or CANCELLED by a
+        /// closing connection) retried (3 times in all).
         #[arg(long, default_value = "127.0.0.1:50051")]
         addr: String,
         /// Robot ids, comma-separated (each a simulated robot with its own scene).
@@ -194,7 +195,8 @@ enum Command {
 struct CallArgs {
     /// Server address: host:port or http://host:port; several, separated by
     /// commas (or a name resolving to several), are balanced over, and a
-    /// request refused as UNAVAILABLE is sent again (3 times in all).
+    /// request refused as UNAVAILABLE (or CANCELLED by a closing
+    /// connection) is sent again (3 times in all).
     #[arg(long, default_value = "127.0.0.1:50051")]
     addr: String,
     /// Robot profile id.

@@ -418,11 +418,15 @@ pub async fn connect_replicas_with(
 }
 
 /// How many times a request refused as UNAVAILABLE (a replica gone or
-/// draining) is sent in all; nothing else is retried.
+/// draining), or CANCELLED under it by a connection that closed (a replica
+/// finishing its drain as the request was queued on its connection), is
+/// sent in all; nothing else is retried. A plan is a pure function of its
+/// request, so sending it again is safe.
 pub const UNAVAILABLE_ATTEMPTS: usize = 3;
 
 /// `Plan`, sent again (the balancer picks a replica anew) while the answer
-/// is UNAVAILABLE, [`UNAVAILABLE_ATTEMPTS`] times in all.
+/// is UNAVAILABLE (or CANCELLED by a closing connection),
+/// [`UNAVAILABLE_ATTEMPTS`] times in all.
 pub async fn plan_retrying(
     c: &mut proto::grasp_planner_client::GraspPlannerClient<tonic::transport::Channel>,
     req: &proto::PlanRequest,
@@ -445,9 +449,18 @@ pub async fn plan_retrying_with(
         if let Some(t) = timeout {
             r.set_timeout(t);
         }
-        match c.plan(r).await {
+        let sent = std::time::Instant::now();
+        let result = c.plan(r).await;
+        // tonic's own timer also ends a call as CANCELLED: that is the
+        // caller's deadline, not a closed connection.
+        let timed_out = timeout.is_some_and(|t| sent.elapsed() >= t);
+        match result {
             Ok(resp) => return Ok(resp.into_inner()),
-            Err(s) if s.code() == tonic::Code::Unavailable && attempt < UNAVAILABLE_ATTEMPTS => {
+            Err(s)
+                if (s.code() == tonic::Code::Unavailable
+                    || (s.code() == tonic::Code::Cancelled && !timed_out))
+                    && attempt < UNAVAILABLE_ATTEMPTS =>
+            {
                 attempt += 1;
                 tokio::time::sleep(std::time::Duration::from_millis(100 * attempt as u64)).await;
             }
