@@ -387,23 +387,22 @@ async fn overload_refuses_some_and_answers_every_other_correctly() {
     // worker a few ms): a bottle, grasped, and a box wider than the
     // gripper opens every way, a next view. Each request carries its own
     // id. Clients connect first, then all fire at once.
-    let objects = ["bottle", "wide_box"];
-    let wide_box = Shape::Box {
-        x: 0.15,
-        y: 0.15,
-        z: 0.20,
-    };
-    let views: Vec<(PointCloud, Isometry3<f64>)> = objects
-        .iter()
-        .map(|o| {
-            let v = tabletop_view(
-                Shape::builtin(o).unwrap_or_else(|| wide_box.clone()),
-                0.0,
-                0.7,
-                30f64.to_radians(),
-                0.0,
-                &Camera::kinect(),
-            );
+    let shapes = [
+        ("bottle", Shape::builtin("bottle").unwrap()),
+        (
+            "wide_box",
+            Shape::Box {
+                x: 0.15,
+                y: 0.15,
+                z: 0.20,
+            },
+        ),
+    ];
+    let objects = shapes.each_ref().map(|(name, _)| *name);
+    let views: Vec<(PointCloud, Isometry3<f64>)> = shapes
+        .into_iter()
+        .map(|(_, shape)| {
+            let v = tabletop_view(shape, 0.0, 0.7, 30f64.to_radians(), 0.0, &Camera::kinect());
             (v.cloud, v.world_from_sensor)
         })
         .collect();

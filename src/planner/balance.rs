@@ -304,7 +304,7 @@ pub struct Evaluated {
     /// The larger share of a pad hidden behind the object from the sensor.
     pub occluded: f64,
     /// The lowest corner of the swept hand over the table [m] (infinite
-    /// without a table).
+    /// without a table, and for windows not accepted).
     pub over_table_m: f64,
 }
 
@@ -477,6 +477,13 @@ pub fn evaluate(
         (p, _) if p.raised && p.verdict != Verdict::Accepted => attempt(0.0),
         first => first,
     };
+    // Only the ranking reads it, and it ranks accepted windows only.
+    let over_table_m = match obstacles.table {
+        Some(table) if p.verdict == Verdict::Accepted => {
+            lowest_over(table, &swept_hand(&p.hand, config), obstacles)
+        }
+        _ => f64::INFINITY,
+    };
     Evaluated {
         window,
         xoz: Some(x),
@@ -484,9 +491,7 @@ pub fn evaluate(
         verdict: p.verdict,
         contact_tilt_rad,
         occluded: p.occluded,
-        over_table_m: obstacles.table.map_or(f64::INFINITY, |table| {
-            lowest_over(table, &swept_hand(&p.hand, config), obstacles)
-        }),
+        over_table_m,
     }
 }
 
