@@ -89,7 +89,7 @@ fn with_axes(
 /// The least-area rectangle around the footprint of `points` on the plane
 /// ⟂ `up` (rotating calipers over its convex hull): its long side's
 /// direction, and its centre (a point on the vertical through it).
-fn footprint_rectangle(
+pub fn footprint_rectangle(
     points: &[Point3<f64>],
     up: &Vector3<f64>,
 ) -> Option<(Vector3<f64>, Point3<f64>)> {

@@ -306,6 +306,9 @@ pub struct Evaluated {
     /// The lowest corner of the swept hand over the table [m] (infinite
     /// without a table, and for windows not accepted).
     pub over_table_m: f64,
+    /// The free room around the swept fingers [m] ([`finger_room`]; 0 for
+    /// windows not accepted).
+    pub room_m: f64,
 }
 
 /// The target as the sensor saw it: per direction from the sensor (bins
@@ -408,6 +411,7 @@ pub fn evaluate(
         contact_tilt_rad: 0.0,
         occluded: 0.0,
         over_table_m: f64::INFINITY,
+        room_m: 0.0,
     };
     if window.delta_rad > config.search.max_delta_rad {
         let delta_rad = window.delta_rad;
@@ -484,6 +488,11 @@ pub fn evaluate(
         }
         _ => f64::INFINITY,
     };
+    let room_m = if p.verdict == Verdict::Accepted && config.approach.room_weight_rad > 0.0 {
+        finger_room(&p.hand, obstacles, config, ROOM_CAP_M)
+    } else {
+        0.0
+    };
     Evaluated {
         window,
         xoz: Some(x),
@@ -492,6 +501,7 @@ pub fn evaluate(
         contact_tilt_rad,
         occluded: p.occluded,
         over_table_m,
+        room_m,
     }
 }
 
@@ -826,6 +836,12 @@ impl ObjBox {
     fn contains(&self, p: &Point3<f64>) -> bool {
         (0..3).all(|k| p[k] >= self.lo[k] && p[k] <= self.hi[k])
     }
+    /// Squared distance from `p` (0 inside).
+    fn distance2(&self, p: &Point3<f64>) -> f64 {
+        (0..3)
+            .map(|k| (self.lo[k] - p[k]).max(p[k] - self.hi[k]).max(0.0).powi(2))
+            .sum()
+    }
     fn corners(&self) -> impl Iterator<Item = Point3<f64>> + '_ {
         (0..8).map(move |i| {
             Point3::new(
@@ -916,6 +932,38 @@ fn table_lift(
     (short > 0.0).then(|| (short + 1e-6) / rise)
 }
 
+/// How far [`finger_room`] looks [m].
+pub const ROOM_CAP_M: f64 = 0.01;
+
+/// The free room around the fingers swept from the pre-grasp pose: the
+/// distance from them to the nearest scene point past the few that the
+/// collision check forgives as noise, at most `cap_m`. An arm that puts the
+/// hand a few millimetres off lands a finger on whatever is that close.
+fn finger_room(
+    hand: &HandInObject,
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+    cap_m: f64,
+) -> f64 {
+    let [left, right, _] = swept_hand(hand, config);
+    let forgiven = config.collision.max_points_in_finger as usize;
+    // The nearest distances, ascending, at most `forgiven + 1` of them.
+    let mut nearest: Vec<f64> = Vec::with_capacity(forgiven + 2);
+    let cap2 = cap_m * cap_m;
+    for p in obstacles.points {
+        let d2 = left.distance2(p).min(right.distance2(p));
+        if d2 >= cap2 {
+            continue;
+        }
+        if nearest.len() <= forgiven || d2 < nearest[forgiven] {
+            let at = nearest.partition_point(|&q| q <= d2);
+            nearest.insert(at, d2);
+            nearest.truncate(forgiven + 1);
+        }
+    }
+    nearest.get(forgiven).map_or(cap_m, |d2| d2.sqrt())
+}
+
 /// The height of the lowest corner of `boxes` (object frame) over the table.
 fn lowest_over(table: &Plane, boxes: &[ObjBox], obstacles: &Obstacles<'_>) -> f64 {
     boxes
@@ -990,6 +1038,36 @@ mod tests {
         tcp: [0.0, 0.0, 0.0],
         opening_m: 0.1,
     };
+
+    #[test]
+    fn the_room_around_the_fingers_is_the_distance_past_the_forgiven_points() {
+        let cfg = PlannerConfig::default();
+        let pose = Isometry3::identity();
+        let room = |points: &[Point3<f64>]| {
+            let obstacles = Obstacles {
+                shadow: None,
+                closing_along_view: 0.0,
+                world_from_object: &pose,
+                table: None,
+                points,
+            };
+            finger_room(&HAND, &obstacles, &cfg, ROOM_CAP_M)
+        };
+        // Nothing near: the cap.
+        assert_eq!(room(&[Point3::new(0.0, 0.0, -0.1)]), ROOM_CAP_M);
+        // A wall 4 mm beyond the +X finger's outer face (0.05 + 0.01 m).
+        let wall: Vec<Point3<f64>> = (0..20)
+            .map(|i| Point3::new(0.064, -0.02 + 0.002 * i as f64, 0.0))
+            .collect();
+        assert!((room(&wall) - 0.004).abs() < 1e-9, "{}", room(&wall));
+        // Three stray points nearer are forgiven as noise, as the collision
+        // check forgives them; a fourth is not.
+        let mut noisy = wall.clone();
+        noisy.extend((0..3).map(|i| Point3::new(0.061, 0.001 * i as f64, 0.0)));
+        assert!((room(&noisy) - 0.004).abs() < 1e-9, "{}", room(&noisy));
+        noisy.push(Point3::new(0.061, 0.005, 0.0));
+        assert!((room(&noisy) - 0.001).abs() < 1e-9, "{}", room(&noisy));
+    }
 
     /// [`contact_tilt`] of [`HAND`] on `points`.
     fn tilt(

@@ -403,6 +403,12 @@ pub struct ApproachConfig {
     /// above rather than tilted, whose lower tip corner reaches down) is
     /// the one an arm a few millimetres off does not put into the table.
     pub table_weight_rad: f64,
+    /// Ranking: score for fingers swept in close to other points, growing
+    /// linearly from 0 with 1 cm of free room around them to this with
+    /// none (past the points `collision.max_points_in_finger` forgives)
+    /// [rad]. Of two grips that both clear, the one an arm a few
+    /// millimetres off does not land on a mug's handle or a neighbour.
+    pub room_weight_rad: f64,
     /// Open wider when the closing axis runs along the view: by this times
     /// |X · s| times the seen width (s towards the sensor). A round object
     /// seen at a slant reaches farther on its hidden side than the contour
@@ -485,6 +491,7 @@ impl Default for ApproachConfig {
             max_occluded: 1.0,
             occluded_weight_rad: 0.3,
             table_weight_rad: 0.6,
+            room_weight_rad: 0.3,
             unseen_opening: 1.0,
             unseen_shift: true,
             open_wide: true,
@@ -519,6 +526,7 @@ impl ApproachConfig {
             max_occluded: 1.0,
             occluded_weight_rad: 0.0,
             table_weight_rad: 0.0,
+            room_weight_rad: 0.0,
             unseen_opening: 0.0,
             unseen_shift: false,
             open_wide: false,
@@ -731,6 +739,7 @@ impl PlannerConfig {
         non_negative("approach.max_occluded", a.max_occluded, 1.0)?;
         non_negative("approach.occluded_weight_rad", a.occluded_weight_rad, 100.0)?;
         non_negative("approach.table_weight_rad", a.table_weight_rad, 100.0)?;
+        non_negative("approach.room_weight_rad", a.room_weight_rad, 100.0)?;
         positive(
             "approach.max_contact_tilt_rad",
             a.max_contact_tilt_rad,

@@ -400,7 +400,8 @@ fn search_target(
                 + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
                 + a.contact_tilt_weight * e.contact_tilt_rad
                 + a.occluded_weight_rad * e.occluded
-                + a.table_weight_rad * near_table(e.over_table_m);
+                + a.table_weight_rad * near_table(e.over_table_m)
+                + a.room_weight_rad * (1.0 - e.room_m / balance::ROOM_CAP_M).max(0.0);
             ranked.push((frames.len(), k, score));
         }
         d.frames_searched += 1;

@@ -6,12 +6,12 @@
 //! 25–80° above the table, from any azimuth. The camera moves freely (no
 //! arm): the loop follows at most one next view, as a wrist camera on an arm
 //! that can reach it would. Beside graspd, on the same episodes, a naive
-//! baseline: top-down at the centre of the object's footprint, closing
-//! across its narrow axis.
+//! baseline: top-down at the centre of the object's footprint, fully open,
+//! closing across its narrow side.
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix2, Point3, SymmetricEigen, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector2, Vector3};
 use serde::Serialize;
 
 use super::bench::count;
@@ -447,8 +447,13 @@ pub fn camera_pose(
 }
 
 /// The naive baseline: top-down at the centre of the isolated object's
-/// footprint, closing across its narrow axis, the fingertips a finger depth
-/// below the top or just above the table, whichever is higher.
+/// footprint rectangle (least area), opened as wide as the gripper opens,
+/// closing across the rectangle's short side, the fingertips a finger
+/// depth below the top or just above the table, whichever is higher. A
+/// robot engineer's first planner does this; a baseline closing across the
+/// principal axis of the seen points, opened to the seen width, held about
+/// a quarter fewer (a square's principal axes run through its corners, and
+/// a side seen at a slant is wider than its points show).
 pub fn naive_grasp(
     cloud: &PointCloud,
     world_from_sensor: &Isometry3<f64>,
@@ -458,33 +463,21 @@ pub fn naive_grasp(
     let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
     let pts: Vec<Point3<f64>> = iso.object.iter().map(|p| world_from_cloud * p).collect();
     let table = iso.table.map(|t| t.plane.transformed(&world_from_cloud))?;
-    let n = pts.len() as f64;
-    let mean = pts
-        .iter()
-        .fold(Vector2::zeros(), |s, p| s + Vector2::new(p.x, p.y))
-        / n;
-    let mut c = Matrix2::zeros();
-    for p in &pts {
-        let d = Vector2::new(p.x, p.y) - mean;
-        c += d * d.transpose();
-    }
-    let e = SymmetricEigen::new(c);
-    let minor = if e.eigenvalues[0] < e.eigenvalues[1] {
-        0
-    } else {
-        1
-    };
-    let narrow = Vector2::new(e.eigenvectors[(0, minor)], e.eigenvectors[(1, minor)]);
-    let long = Vector2::new(-narrow.y, narrow.x);
-    let span = |a: &Vector2<f64>| {
+    // The footprint's least-area rectangle: its centre, and its short side
+    // to close across (a square's principal axes are any two directions, so
+    // a PCA could close across its corners).
+    let up = Vector3::z();
+    let (long, centre) = crate::planner::approach::footprint_rectangle(&pts, &up)?;
+    let narrow = up.cross(&long);
+    let span = |a: &Vector3<f64>| {
         pts.iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                let t = a.dot(&Vector2::new(p.x, p.y));
+                let t = a.dot(&p.coords);
                 (lo.min(t), hi.max(t))
             })
     };
     let ((n0, n1), (l0, l1)) = (span(&narrow), span(&long));
-    let centre = narrow * (n0 + n1) / 2.0 + long * (l0 + l1) / 2.0;
+    let centre = Vector2::new(centre.x, centre.y);
     let g = &config.gripper;
     let top = pts.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
     // Table height under the centre (n·p = offset).
@@ -506,7 +499,7 @@ pub fn naive_grasp(
     Some(Grasp {
         position: p.position,
         orientation: p.orientation,
-        opening_m: (n1 - n0 + 2.0 * g.clearance_m).min(g.max_opening_m),
+        opening_m: g.max_opening_m,
         object_width_m: n1 - n0,
         delta_rad: 0.0,
         z_diff_m: 0.0,
@@ -586,8 +579,15 @@ pub fn run(
             let arm = SplitMix64::new(seed ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407));
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 let g = error.apply(&g, &mut arm.clone());
-                if judge(&scene, &g, &config.gripper).holds_at(0.5) {
+                let jn = judge(&scene, &g, &config.gripper);
+                if jn.holds_at(0.5) {
                     row.baseline_held += 1;
+                } else if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                    let why = jn.failure.map_or("needs μ > 0.5", failure_name);
+                    eprintln!(
+                        "{family} #{k} {label}, naive: {why} (min μ {:.2})",
+                        jn.min_mu
+                    );
                 }
             }
             let mut cloud = first;
@@ -615,12 +615,13 @@ pub fn run(
                                 dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                                 let hand = grasp.world_from_tcp().rotation;
                                 eprintln!(
-                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (min μ {:.2}, contacts {:.3} m apart, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
+                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (min μ {:.2}, contacts {:.3} m apart, opening {:.3} m, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
                                     yaw.to_degrees(),
                                     elevation.to_degrees(),
                                     azimuth.to_degrees(),
                                     j.min_mu,
                                     j.contact_width_m,
+                                    grasp.opening_m,
                                     Vector3::from(grasp.position) - target.coords,
                                     hand * Vector3::x(),
                                     hand * Vector3::z(),
@@ -784,6 +785,65 @@ mod tests {
         assert!(
             with > without,
             "{with} held with the table term, {without} without"
+        );
+    }
+
+    #[test]
+    fn the_naive_baseline_closes_across_a_turned_square_block_not_its_corners() {
+        // A 4 × 4 cm block: its footprint's principal axes are any two
+        // directions, and a view from one side leans them towards the diagonal.
+        let g = PlannerConfig::default();
+        for yaw in [20f64, 45.0, 70.0] {
+            let scene = Scene::tabletop_at(
+                &Shape::Box {
+                    x: 0.04,
+                    y: 0.04,
+                    z: 0.03,
+                },
+                [0.4, 0.0],
+                yaw.to_radians(),
+            );
+            let target = Point3::new(0.4, 0.0, 0.015);
+            let pose = camera_pose(&target, 0.6, 45f64.to_radians(), 1.0);
+            let cloud = Camera::xtion().render(&scene, &pose);
+            let grasp = naive_grasp(&cloud, &pose, &g).expect("a grasp");
+            let x = grasp.world_from_tcp().rotation * Vector3::x();
+            // Square to a face: the closing axis at yaw or yaw + 90°.
+            let off = (x.y.atan2(x.x) - yaw.to_radians()).rem_euclid(std::f64::consts::FRAC_PI_2);
+            let off = off.min(std::f64::consts::FRAC_PI_2 - off);
+            assert!(
+                off < 3f64.to_radians(),
+                "yaw {yaw}°: {:.1}° off a face",
+                off.to_degrees()
+            );
+            assert_eq!(grasp.opening_m, g.gripper.max_opening_m);
+            assert!(
+                judge(&scene, &grasp, &g.gripper).holds_at(0.5),
+                "yaw {yaw}°"
+            );
+        }
+    }
+
+    #[test]
+    fn ranking_by_free_room_keeps_more_mugs_under_arm_error() {
+        // A mug's handle stands a finger's thickness beside many grips
+        // that clear it as planned; an arm 3 mm / 1.5° off (σ) lands the
+        // finger on it. Ranking by the room around the fingers prefers
+        // the grips with space to spare.
+        let mugs = ["mugs".to_string()];
+        let error = ExecutionError {
+            position_m: 0.003,
+            angle_rad: 1.5f64.to_radians(),
+        };
+        let run = |config: &PlannerConfig| {
+            run(&mugs, 100, 1, config, Sensor::Kinect, error).unwrap()[0].held_2
+        };
+        let mut cramped = PlannerConfig::default();
+        cramped.approach.room_weight_rad = 0.0;
+        let (with, without) = (run(&PlannerConfig::default()), run(&cramped));
+        assert!(
+            with > without,
+            "{with} held with the room term, {without} without"
         );
     }
 
