@@ -950,7 +950,16 @@ fn finger_room(
     // The nearest distances, ascending, at most `forgiven + 1` of them.
     let mut nearest: Vec<f64> = Vec::with_capacity(forgiven + 2);
     let cap2 = cap_m * cap_m;
+    let grown = |b: &ObjBox| ObjBox {
+        lo: b.lo.add_scalar(-cap_m),
+        hi: b.hi.add_scalar(cap_m),
+    };
+    let (near_left, near_right) = (grown(&left), grown(&right));
     for p in obstacles.points {
+        // Most points are nowhere near a finger: six comparisons each.
+        if !near_left.contains(p) && !near_right.contains(p) {
+            continue;
+        }
         let d2 = left.distance2(p).min(right.distance2(p));
         if d2 >= cap2 {
             continue;
