@@ -1004,11 +1004,29 @@ async fn connections_past_the_cap_are_closed_on_accept() {
         let _ = extra.write_all(b"GET /readyz HTTP/1.1\r\nHost: graspd\r\n\r\n");
         // The server accepts in order and refuses at accept. A 2 s wait
         // failed once with CI running beside fuzzing and benchmarks: 10 s.
-        (held, closed_by_server(&extra, Duration::from_secs(10)))
+        let extra_closed = closed_by_server(&extra, Duration::from_secs(10));
+        // Server::start's /readyz probe holds a connection until its task
+        // ends; on a loaded machine it may still hold one when the eight
+        // arrive, and then the eighth is the one refused (a fresh-clone CI
+        // saw this once). Either way one of the nine is closed; with no cap,
+        // none would be (the eight wait out a 30 s header timeout, the ninth
+        // is answered and kept alive).
+        let held_closed = if extra_closed {
+            0
+        } else {
+            held.iter()
+                .filter(|s| closed_by_server(s, Duration::from_millis(200)))
+                .count()
+        };
+        (held, (extra_closed, held_closed))
     })
     .await
     .unwrap();
-    assert!(extra_closed, "a ninth connection is closed at the cap of 8");
+    let (extra_closed, held_closed) = extra_closed;
+    assert!(
+        extra_closed || held_closed == 1,
+        "a ninth connection is closed at the cap of 8 (the ninth closed: {extra_closed}, of the eight: {held_closed})"
+    );
     drop(held);
     tokio::time::sleep(Duration::from_millis(200)).await;
     // With the eight gone, robots are served again.
