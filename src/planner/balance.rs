@@ -307,7 +307,8 @@ pub struct Evaluated {
     /// without a table, and for windows not accepted).
     pub over_table_m: f64,
     /// The free room around the swept fingers [m] ([`finger_room`]; 0 for
-    /// windows not accepted).
+    /// windows not accepted, and when `approach.room_weight_rad` is 0 —
+    /// the ranking is its only reader).
     pub room_m: f64,
 }
 

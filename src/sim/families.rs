@@ -11,7 +11,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use super::bench::count;
@@ -19,6 +19,7 @@ use super::judge::{judge, ExecutionError, Failure};
 use super::mesh::Mesh;
 use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
 use crate::cloud::PointCloud;
+use crate::planner::approach::footprint_rectangle;
 use crate::planner::config::PlannerConfig;
 use crate::planner::geom::SplitMix64;
 use crate::planner::{self, isolate, Grasp, Outcome, Pose};
@@ -467,8 +468,9 @@ pub fn naive_grasp(
     // to close across (a square's principal axes are any two directions, so
     // a PCA could close across its corners).
     let up = Vector3::z();
-    let (long, centre) = crate::planner::approach::footprint_rectangle(&pts, &up)?;
-    let narrow = up.cross(&long);
+    let (long, centre) = footprint_rectangle(&pts, &up)?;
+    // Level, as `long` is: the closing axis.
+    let x = up.cross(&long);
     let span = |a: &Vector3<f64>| {
         pts.iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
@@ -476,8 +478,7 @@ pub fn naive_grasp(
                 (lo.min(t), hi.max(t))
             })
     };
-    let ((n0, n1), (l0, l1)) = (span(&narrow), span(&long));
-    let centre = Vector2::new(centre.x, centre.y);
+    let ((n0, n1), (l0, l1)) = (span(&x), span(&long));
     let g = &config.gripper;
     let top = pts.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
     // Table height under the centre (n·p = offset).
@@ -485,8 +486,7 @@ pub fn naive_grasp(
         (table.offset - table.normal.x * centre.x - table.normal.y * centre.y) / table.normal.z;
     let tip = (top + g.clearance_m - g.finger_depth_m).max(tz + config.collision.table_clearance_m);
     let tcp = Point3::new(centre.x, centre.y, tip + g.finger_depth_m / 2.0);
-    let x = Vector3::new(narrow.x, narrow.y, 0.0);
-    let z = -Vector3::z();
+    let z = -up;
     let y = z.cross(&x);
     let rot =
         nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
@@ -765,23 +765,35 @@ mod tests {
         );
     }
 
+    /// Episodes of `family` (seed 1) held within two views with an arm
+    /// 3 mm / 1.5° off (σ), the error of the benchmark's `--execution-error 3,1.5`.
+    fn held_under_arm_error(family: &str, episodes: usize, config: &PlannerConfig) -> usize {
+        let error = ExecutionError {
+            position_m: 0.003,
+            angle_rad: 1.5f64.to_radians(),
+        };
+        run(
+            &[family.to_string()],
+            episodes,
+            1,
+            config,
+            Sensor::Kinect,
+            error,
+        )
+        .unwrap()[0]
+            .held_2
+    }
+
     #[test]
     fn ranking_by_table_clearance_keeps_more_small_toys_under_arm_error() {
         // Ducks and teddies 4–11 cm, some 2 cm tall: tilted frames put a
         // fingertip corner lowest, and an arm 3 mm / 1.5° off (σ) puts it
         // into the table; ranking by the lowest corner's height prefers
         // the grasps that stay clear.
-        let toys = ["toys".to_string()];
-        let error = ExecutionError {
-            position_m: 0.003,
-            angle_rad: 1.5f64.to_radians(),
-        };
-        let run = |config: &PlannerConfig| {
-            run(&toys, 40, 1, config, Sensor::Kinect, error).unwrap()[0].held_2
-        };
         let mut flat = PlannerConfig::default();
         flat.approach.table_weight_rad = 0.0;
-        let (with, without) = (run(&PlannerConfig::default()), run(&flat));
+        let with = held_under_arm_error("toys", 40, &PlannerConfig::default());
+        let without = held_under_arm_error("toys", 40, &flat);
         assert!(
             with > without,
             "{with} held with the table term, {without} without"
@@ -830,17 +842,10 @@ mod tests {
         // that clear it as planned; an arm 3 mm / 1.5° off (σ) lands the
         // finger on it. Ranking by the room around the fingers prefers
         // the grips with space to spare.
-        let mugs = ["mugs".to_string()];
-        let error = ExecutionError {
-            position_m: 0.003,
-            angle_rad: 1.5f64.to_radians(),
-        };
-        let run = |config: &PlannerConfig| {
-            run(&mugs, 100, 1, config, Sensor::Kinect, error).unwrap()[0].held_2
-        };
         let mut cramped = PlannerConfig::default();
         cramped.approach.room_weight_rad = 0.0;
-        let (with, without) = (run(&PlannerConfig::default()), run(&cramped));
+        let with = held_under_arm_error("mugs", 100, &PlannerConfig::default());
+        let without = held_under_arm_error("mugs", 100, &cramped);
         assert!(
             with > without,
             "{with} held with the room term, {without} without"
