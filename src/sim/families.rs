@@ -17,6 +17,7 @@ use serde::Serialize;
 use super::bench::count;
 use super::judge::{judge, ExecutionError, Failure};
 use super::mesh::Mesh;
+use super::oracle;
 use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
 use crate::cloud::PointCloud;
 use crate::planner::approach::footprint_rectangle;
@@ -51,6 +52,14 @@ pub struct FamilyRow {
     pub grasped: usize,
     /// The naive baseline, on the first view of the same episodes.
     pub baseline_held: usize,
+    /// The oracle ([`oracle::first_holding`]): some grasp placed on the
+    /// true object holds, and still holds [`ORACLE_MARGIN_M`] off. The
+    /// family's ceiling.
+    pub oracle_held: usize,
+    /// Episodes graspd did not hold within two views but the baseline did.
+    pub lost_to_baseline: usize,
+    /// Episodes graspd did not hold within two views but the oracle did.
+    pub lost_to_oracle: usize,
     /// Why graspd's episodes did not end in a held grasp, with counts.
     pub failures: Vec<(String, usize)>,
     /// Mean planner time per view [ms].
@@ -553,6 +562,9 @@ pub fn run(
             held_2: 0,
             grasped: 0,
             baseline_held: 0,
+            oracle_held: 0,
+            lost_to_baseline: 0,
+            lost_to_oracle: 0,
             failures: Vec::new(),
             plan_ms_mean: 0.0,
         };
@@ -577,11 +589,21 @@ pub fn run(
             let first = camera.render(&scene, &pose);
             // The arm's error, the same draw for graspd and the baseline.
             let arm = SplitMix64::new(seed ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407));
+            let oracle = oracle::first_holding(
+                &scene,
+                &config.gripper,
+                config.collision.table_clearance_m,
+                0.5,
+                ORACLE_MARGIN_M,
+            );
+            row.oracle_held += usize::from(oracle.is_some());
+            let mut baseline = false;
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 let g = error.apply(&g, &mut arm.clone());
                 let jn = judge(&scene, &g, &config.gripper);
                 if jn.holds_at(0.5) {
                     row.baseline_held += 1;
+                    baseline = true;
                 } else if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
                     let why = jn.failure.map_or("needs μ > 0.5", failure_name);
                     eprintln!(
@@ -592,6 +614,7 @@ pub fn run(
             }
             let mut cloud = first;
             let mut view = 1;
+            let held_before = row.held_2;
             loop {
                 let plan = planner::plan(&cloud, &pose, config);
                 plan_ms += plan.diagnostics.total_ms;
@@ -663,6 +686,20 @@ pub fn run(
                 }
                 break;
             }
+            if row.held_2 == held_before {
+                row.lost_to_baseline += usize::from(baseline);
+                row.lost_to_oracle += usize::from(oracle.is_some());
+                if let (Some(o), true) = (&oracle, std::env::var_os("GRASPD_BENCH_DEBUG").is_some())
+                {
+                    let r = o.world_from_tcp().rotation;
+                    eprintln!(
+                        "{family} #{k} {label}: lost, {} held (at {:.3?}, closing {:.2?})",
+                        o.approach,
+                        Vector3::from(o.position) - target.coords,
+                        r * Vector3::x()
+                    );
+                }
+            }
         }
         row.plan_ms_mean = plan_ms / views.max(1) as f64;
         rows.push(row);
@@ -698,16 +735,23 @@ fn dump(name: &str, cloud: &PointCloud, world_from_sensor: &Isometry3<f64>) {
     }
 }
 
-/// The per-family table, graspd beside the naive baseline.
+/// How far the oracle's grasp must hold when moved along its closing axis
+/// and its pads' span [m]: the arm error's σ, so that the ceiling is not a
+/// grasp only a perfectly placed hand makes (a lying bleach bottle a few
+/// millimetres narrower than the opening).
+const ORACLE_MARGIN_M: f64 = 0.003;
+
+/// The per-family table, graspd beside the naive baseline and the oracle,
+/// with the episodes graspd lost that either held.
 pub fn table(rows: &[FamilyRow]) -> String {
     let pct = |n: usize, d: usize| 100.0 * n as f64 / d.max(1) as f64;
     let mut s = String::from(
-        "| family | episodes | graspd held at μ=0.5, 1 view | … within 2 views | naive top-down baseline | plan [ms/view] |\n|---|---|---|---|---|---|\n",
+        "| family | episodes | graspd held at μ=0.5, 1 view | … within 2 views | naive top-down baseline | oracle | graspd lost, baseline held | graspd lost, oracle held | plan [ms/view] |\n|---|---|---|---|---|---|---|---|---|\n",
     );
-    let (mut e, mut h, mut b) = (0, 0, 0);
+    let (mut e, mut h, mut b, mut o, mut lb, mut lo) = (0, 0, 0, 0, 0, 0);
     for r in rows {
         s += &format!(
-            "| {} | {} | {} ({:.0} %) | {} ({:.0} %) | {} ({:.0} %) | {:.2} |\n",
+            "| {} | {} | {} ({:.0} %) | {} ({:.0} %) | {} ({:.0} %) | {} ({:.0} %) | {} | {} | {:.2} |\n",
             r.family,
             r.episodes,
             r.held_1,
@@ -716,16 +760,24 @@ pub fn table(rows: &[FamilyRow]) -> String {
             pct(r.held_2, r.episodes),
             r.baseline_held,
             pct(r.baseline_held, r.episodes),
+            r.oracle_held,
+            pct(r.oracle_held, r.episodes),
+            r.lost_to_baseline,
+            r.lost_to_oracle,
             r.plan_ms_mean
         );
         e += r.episodes;
         h += r.held_2;
         b += r.baseline_held;
+        o += r.oracle_held;
+        lb += r.lost_to_baseline;
+        lo += r.lost_to_oracle;
     }
     s += &format!(
-        "| **all** | {e} | | {h} ({:.0} %) | {b} ({:.0} %) | |\n",
+        "| **all** | {e} | | {h} ({:.0} %) | {b} ({:.0} %) | {o} ({:.0} %) | {lb} | {lo} | |\n",
         pct(h, e),
-        pct(b, e)
+        pct(b, e),
+        pct(o, e)
     );
     s
 }
@@ -741,6 +793,10 @@ mod tests {
         let run = |error| run(&blocks, 8, 3, &config, Sensor::Kinect, error).unwrap();
         let exact = run(ExecutionError::default());
         assert!(exact[0].held_2 >= 7, "{:?}", exact[0]);
+        // Every block is within the gripper's reach: the oracle holds all,
+        // and what graspd lost it lost to the oracle.
+        assert_eq!(exact[0].oracle_held, 8, "{:?}", exact[0]);
+        assert_eq!(exact[0].lost_to_oracle, 8 - exact[0].held_2);
         // 15 mm and 10° (σ per axis) is far more than any grasp of a
         // 1.5–6 cm block survives every time.
         let far = ExecutionError {

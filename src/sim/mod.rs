@@ -11,6 +11,7 @@ pub mod episode;
 pub mod families;
 pub mod judge;
 pub mod mesh;
+pub mod oracle;
 mod scene;
 
 pub use camera::{look_at, Camera, Noise, Sensor};
