@@ -15,6 +15,29 @@ pub struct UrdfError {
     pub what: String,
 }
 
+/// Whether `text` is well-formed XML as quick-xml reads it, every
+/// element's attributes included; else where and why not.
+fn well_formed(text: &str) -> Result<(), String> {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(text);
+    let at = |r: &quick_xml::Reader<&[u8]>| r.error_position();
+    loop {
+        match reader.read_event() {
+            Err(e) => return Err(format!("not well-formed XML at byte {}: {e}", at(&reader))),
+            Ok(Event::Eof) => return Ok(()),
+            Ok(Event::Start(e) | Event::Empty(e)) => {
+                for a in e.attributes().with_checks(true) {
+                    if let Err(e) = a {
+                        let pos = reader.buffer_position();
+                        return Err(format!("not well-formed XML near byte {pos}: {e}"));
+                    }
+                }
+            }
+            Ok(_) => {}
+        }
+    }
+}
+
 /// Loads the chain `base → tip` from the URDF file at `path`.
 pub fn load_urdf(path: &Path, base: &str, tip: &str) -> Result<Chain, UrdfError> {
     let text = std::fs::read_to_string(path).map_err(|e| UrdfError {
@@ -93,7 +116,14 @@ pub fn chain_from_str_in(
         source_name: source_name.to_string(),
         what,
     };
-    let robot = urdf_rs::read_from_string(text).map_err(|e| err(e.to_string()))?;
+    well_formed(text).map_err(err)?;
+    // urdf-rs re-serialises what RustyXML's lenient parser made of the
+    // text, and RustyXML's Display panics on some input it accepted (a
+    // namespace without a bound prefix; `fuzz/run.sh urdf` found one that
+    // `well_formed` now turns away): a malformed file, not a crash.
+    let robot = std::panic::catch_unwind(|| urdf_rs::read_from_string(text))
+        .map_err(|_| err("the URDF parser failed on this XML".into()))?
+        .map_err(|e| err(e.to_string()))?;
     for link in [base, tip] {
         if !robot.links.iter().any(|l| l.name == link) {
             return Err(err(format!("no link named {link:?}")));
