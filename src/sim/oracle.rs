@@ -108,7 +108,8 @@ pub fn candidates(scene: &Scene, gripper: &GripperConfig, table_clearance_m: f64
         }
     }
     // From the side: level, the pads' span vertical, their centre at
-    // mid-height or as low as the table lets the lower pad edge go.
+    // mid-height or half a finger depth below the top, and never lower
+    // than the table lets the lower pad edge go.
     let lowest = gripper.hand_width_m / 2.0 + table_clearance_m;
     let c = mass.unwrap_or(Point3::new(rect_centre.x, rect_centre.y, top / 2.0));
     for h in [(top / 2.0).max(lowest), (top - fd / 2.0).max(lowest)] {
