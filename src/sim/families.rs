@@ -737,8 +737,8 @@ fn dump(name: &str, cloud: &PointCloud, world_from_sensor: &Isometry3<f64>) {
 
 /// How far the oracle's grasp must hold when moved along its closing axis
 /// and its pads' span [m]: the arm error's σ, so that the ceiling is not a
-/// grasp only a perfectly placed hand makes (a lying bleach bottle a few
-/// millimetres narrower than the opening).
+/// grasp only a perfectly placed hand makes (a box 2 mm a side narrower
+/// than the opening).
 const ORACLE_MARGIN_M: f64 = 0.003;
 
 /// The per-family table, graspd beside the naive baseline and the oracle,
