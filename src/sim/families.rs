@@ -23,7 +23,7 @@ use crate::cloud::PointCloud;
 use crate::planner::approach::footprint_rectangle;
 use crate::planner::config::PlannerConfig;
 use crate::planner::geom::SplitMix64;
-use crate::planner::{self, isolate, Grasp, Outcome, Pose};
+use crate::planner::{self, isolate, Grasp, Outcome};
 
 /// The families, in the order the table prints them.
 pub const FAMILIES: [&str; 11] = [
@@ -495,30 +495,10 @@ pub fn naive_grasp(
         (table.offset - table.normal.x * centre.x - table.normal.y * centre.y) / table.normal.z;
     let tip = (top + g.clearance_m - g.finger_depth_m).max(tz + config.collision.table_clearance_m);
     let tcp = Point3::new(centre.x, centre.y, tip + g.finger_depth_m / 2.0);
-    let z = -up;
-    let y = z.cross(&x);
-    let rot =
-        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
-    let pose = Isometry3::from_parts(
-        tcp.coords.into(),
-        UnitQuaternion::from_rotation_matrix(&rot),
-    );
-    let p = Pose::from(&pose);
-    let pre = tcp - z * g.pregrasp_distance_m;
     Some(Grasp {
-        position: p.position,
-        orientation: p.orientation,
-        opening_m: g.max_opening_m,
         object_width_m: n1 - n0,
-        delta_rad: 0.0,
-        z_diff_m: 0.0,
-        score: 0.0,
-        pre_grasp: Pose {
-            position: [pre.x, pre.y, pre.z],
-            orientation: p.orientation,
-        },
-        approach: "top_down".into(),
         window_y_m: [l0, l1],
+        ..oracle::grasp_at("top_down".into(), tcp, x, -up, g)
     })
 }
 

@@ -21,8 +21,9 @@ use crate::planner::config::GripperConfig;
 use crate::planner::{Grasp, Pose};
 
 /// The hand with approach `z`, closing along `x`, its TCP (the pads'
-/// centre) at `tcp`, fully open.
-fn grasp_at(
+/// centre) at `tcp`, fully open, its pre-grasp a stand-off back along `z`;
+/// named `name`, with no window measures. The naive baseline's grasp too.
+pub fn grasp_at(
     name: String,
     tcp: Point3<f64>,
     x: Vector3<f64>,
