@@ -11,7 +11,7 @@ work=$(mktemp -d)
 start_serve() {
   local graspd=$1 work=$2
   shift 2
-  "$graspd" serve --listen 127.0.0.1:0 --workers "${GRASPD_WORKERS:-1}" "$@" > "$work/serve.out" 2> "$work/serve.err" &
+  ${GRASPD_SERVE_PREFIX:-} "$graspd" serve --listen 127.0.0.1:0 --workers "${GRASPD_WORKERS:-1}" "$@" > "$work/serve.out" 2> "$work/serve.err" &
   server=$!
   for _ in $(seq 200); do
     addr=$(sed -n 's/^graspd listening on //p' "$work/serve.out")

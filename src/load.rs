@@ -119,6 +119,32 @@ fn code_name(code: tonic::Code) -> &'static str {
     }
 }
 
+/// Calls `at(i, intended)` at each intended send time `started + i · period`
+/// before `duration` ends, on the calling thread, and returns how many.
+/// An open-loop generator counts latency from the intended time, so its own
+/// timer is in every figure: tokio's wakes on the next whole millisecond
+/// (up to 1 ms late), a thread's sleep within tens of microseconds — what a
+/// refusal in well under a millisecond needs to be measured at all.
+fn paced(
+    started: Instant,
+    period: Duration,
+    duration: Duration,
+    mut at: impl FnMut(u64, Instant),
+) -> u64 {
+    let mut i = 0u64;
+    loop {
+        let intended = started + period.mul_f64(i as f64);
+        if intended.duration_since(started) >= duration {
+            return i;
+        }
+        if let Some(wait) = intended.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        at(i, intended);
+        i += 1;
+    }
+}
+
 /// Runs the load; blocks until done.
 pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
     if spec.robots.is_empty() {
@@ -301,58 +327,57 @@ pub fn run(spec: &LoadSpec) -> Result<LoadReport, String> {
         match (&spec.rates, spec.rate) {
             (Some(rates), _) => {
                 // One generator per robot, each at its own rate.
-                let sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
                 let mut gens = Vec::new();
                 for (k, rate) in rates.iter().enumerate() {
                     let period = Duration::from_secs_f64(1.0 / rate);
-                    let (send, tally, sent) = (send.clone(), Arc::clone(&tally), Arc::clone(&sent));
+                    let (send, tally) = (send.clone(), Arc::clone(&tally));
                     let grpc = clients.get(k).cloned();
                     let duration = spec.duration;
-                    gens.push(tokio::spawn(async move {
+                    let rt = tokio::runtime::Handle::current();
+                    gens.push(tokio::task::spawn_blocking(move || {
                         let mut inner = Vec::new();
-                        let mut i = 0u64;
-                        loop {
-                            let intended = started + period.mul_f64(i as f64);
-                            if intended.duration_since(started) >= duration {
-                                break;
-                            }
-                            tokio::time::sleep_until(intended.into()).await;
+                        let sent = paced(started, period, duration, |_, intended| {
                             let fut = send(k, grpc.clone());
                             let tally = Arc::clone(&tally);
-                            inner.push(tokio::spawn(async move {
+                            inner.push(rt.spawn(async move {
                                 let r = fut.await;
                                 record(&tally, k, r, intended.elapsed());
                             }));
-                            i += 1;
-                        }
-                        sent.fetch_add(i, std::sync::atomic::Ordering::Relaxed);
-                        for t in inner {
-                            let _ = t.await;
-                        }
+                        });
+                        (sent, inner)
                     }));
                 }
                 for g in gens {
-                    let _ = g.await;
+                    if let Ok((sent, inner)) = g.await {
+                        n += sent;
+                        tasks.extend(inner);
+                    }
                 }
-                n = sent.load(std::sync::atomic::Ordering::Relaxed);
             }
             (None, Some(rate)) => {
                 let period = Duration::from_secs_f64(1.0 / rate.max(1e-3));
-                loop {
-                    let intended = started + period.mul_f64(n as f64);
-                    if intended.duration_since(started) >= spec.duration {
-                        break;
-                    }
-                    tokio::time::sleep_until(intended.into()).await;
-                    let k = n as usize % spec.robots.len();
-                    let fut = send(k, clients.get(k).cloned());
-                    let tally = Arc::clone(&tally);
-                    tasks.push(tokio::spawn(async move {
-                        let r = fut.await;
-                        // From the intended send time: queueing in the generator counts too.
-                        record(&tally, k, r, intended.elapsed());
-                    }));
-                    n += 1;
+                let (send, tally) = (send.clone(), Arc::clone(&tally));
+                let clients = clients.clone();
+                let robots = spec.robots.len();
+                let duration = spec.duration;
+                let rt = tokio::runtime::Handle::current();
+                let generator = tokio::task::spawn_blocking(move || {
+                    let mut inner = Vec::new();
+                    let sent = paced(started, period, duration, |i, intended| {
+                        let k = i as usize % robots;
+                        let fut = send(k, clients.get(k).cloned());
+                        let tally = Arc::clone(&tally);
+                        inner.push(rt.spawn(async move {
+                            let r = fut.await;
+                            // From the intended send time: queueing in the generator counts too.
+                            record(&tally, k, r, intended.elapsed());
+                        }));
+                    });
+                    (sent, inner)
+                });
+                if let Ok((sent, inner)) = generator.await {
+                    n = sent;
+                    tasks = inner;
                 }
             }
             (None, None) => {
@@ -445,5 +470,30 @@ impl LoadReport {
             self.mode, self.robots, self.encoding, self.transport, self.body_bytes, self.requests, self.ok, self.duration_s, self.achieved_rate_per_s,
             self.p50_ms, self.p90_ms, self.p99_ms, self.p999_ms, self.max_ms, self.refused_p50_ms, self.refused_p99_ms, self.mismatched
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every intended time before the end gets exactly one call, in order,
+    /// and none is made before its time (a call early would send faster
+    /// than the rate asked).
+    #[test]
+    fn the_pacer_calls_once_per_period_and_never_early() {
+        let started = Instant::now();
+        let period = Duration::from_millis(2);
+        let mut calls = Vec::new();
+        let n = paced(started, period, Duration::from_millis(21), |i, intended| {
+            calls.push((i, intended, Instant::now()));
+        });
+        assert_eq!(n, 11, "0, 2, …, 20 ms are before 21 ms");
+        assert_eq!(calls.len(), 11);
+        for (k, (i, intended, at)) in calls.iter().enumerate() {
+            assert_eq!(*i, k as u64);
+            assert_eq!(*intended, started + period * k as u32);
+            assert!(at >= intended, "call {k} came before its intended time");
+        }
     }
 }

@@ -113,7 +113,7 @@ impl Default for PoolConfig {
             queue_capacity: 32,
             per_robot_limit: 8,
             retry_after_s: 1,
-            worker_nice: 5,
+            worker_nice: 19,
         }
     }
 }
