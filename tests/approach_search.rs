@@ -293,3 +293,60 @@ fn a_tall_box_seen_from_low_is_gripped_near_its_middle() {
         assert!(j.holds_at(0.5), "yaw {yaw}: {j:?} ({})", p.reason);
     }
 }
+
+/// The closing axis's horizontal angle from the nearest face normal of a
+/// box turned `yaw` about the vertical [°].
+fn off_the_faces(grasp: &graspd::planner::Grasp, yaw: f64) -> f64 {
+    let x = grasp.world_from_tcp() * Vector3::x();
+    let a = x.y.atan2(x.x) - yaw;
+    let q = std::f64::consts::FRAC_PI_2;
+    let r = a.rem_euclid(q);
+    r.min(q - r).to_degrees()
+}
+
+#[test]
+fn a_tall_block_turned_under_a_low_view_is_closed_square_to_its_faces() {
+    // A 26 × 21 × 57 mm block seen from 33° above the table: in the view's
+    // projection its silhouette edges are parallel whatever its yaw, so δ
+    // cannot tell a closing axis square to its faces from one 24° off them
+    // (which needs μ ≈ 0.7). The squareness term in the ranking can.
+    let shape = Shape::Box {
+        x: 0.026,
+        y: 0.021,
+        z: 0.057,
+    };
+    let pose = seen_from(Point3::new(0.44, 0.0, 0.03), 0.6, 33.0);
+    let unsquare = PlannerConfig {
+        approach: graspd::planner::config::ApproachConfig {
+            square_weight_rad: 0.0,
+            ..Default::default()
+        },
+        ..PlannerConfig::default()
+    };
+    let mut worst_without: f64 = 0.0;
+    for yaw_deg in (0..180).step_by(15) {
+        let yaw = (yaw_deg as f64).to_radians();
+        let scene = Scene::tabletop_at(&shape, [0.44, 0.0], yaw);
+        let cloud = camera().render(&scene, &pose);
+        let config = PlannerConfig::default();
+        let p = plan(&cloud, &pose, &config);
+        let Outcome::Grasp { grasp, .. } = &p.outcome else {
+            panic!("yaw {yaw_deg}: {} ({})", p.outcome.name(), p.reason);
+        };
+        let off = off_the_faces(grasp, yaw);
+        assert!(
+            off < 8.0,
+            "yaw {yaw_deg}: {off:.1}° off the faces ({})",
+            p.reason
+        );
+        let j = judge(&scene, grasp, &config.gripper);
+        assert!(j.holds_at(0.5), "yaw {yaw_deg}: {j:?} ({})", p.reason);
+        if let Outcome::Grasp { grasp, .. } = &plan(&cloud, &pose, &unsquare).outcome {
+            worst_without = worst_without.max(off_the_faces(grasp, yaw));
+        }
+    }
+    assert!(
+        worst_without > 10.0,
+        "without the squareness term every grasp was square too ({worst_without:.1}°): the case tests nothing"
+    );
+}

@@ -93,6 +93,15 @@ pub fn footprint_rectangle(
     points: &[Point3<f64>],
     up: &Vector3<f64>,
 ) -> Option<(Vector3<f64>, Point3<f64>)> {
+    footprint_box(points, up).map(|(y, c, _)| (y, c))
+}
+
+/// [`footprint_rectangle`], and how much of that rectangle the footprint's
+/// hull fills (1 for a box, π/4 for a disc).
+pub fn footprint_box(
+    points: &[Point3<f64>],
+    up: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Point3<f64>, f64)> {
     let e1 = any_orthogonal(up);
     let e2 = up.cross(&e1);
     let mut q: Vec<Vector2<f64>> = points
@@ -175,9 +184,18 @@ pub fn footprint_rectangle(
             best = Some((area, long, centre));
         }
     }
-    let (_, l, c) = best?;
+    let (area, l, c) = best?;
     let y = sign_rule((e1 * l.x + e2 * l.y).normalize(), up);
-    Some((y, Point3::from(e1 * c.x + e2 * c.y)))
+    let hull_area = (0..h)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % h]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0;
+    let fill = if area > 0.0 { hull_area / area } else { 0.0 };
+    Some((y, Point3::from(e1 * c.x + e2 * c.y), fill))
 }
 
 /// The frame with approach −`z` that closes level (X ⟂ up): Y is the
@@ -203,17 +221,29 @@ fn turned(frame: &ObjectFrame) -> ObjectFrame {
     with_axes(&c, -frame.y(), frame.x(), frame.z(), frame.spread_m)
 }
 
+/// The footprint's least-area rectangle, as the ranking reads it.
+#[derive(Debug, Clone, Copy)]
+pub struct Footprint {
+    /// The rectangle's centre at the centroid's height.
+    pub centre: Point3<f64>,
+    /// Along its long side (horizontal).
+    pub long: Vector3<f64>,
+    /// How much of the rectangle the footprint's hull fills: 1 for a box,
+    /// π/4 for a disc.
+    pub fill: f64,
+}
+
 /// The frames to search for `points` (world frame) seen from `sensor`, the
-/// paper's `view` frame first; with the footprint rectangle's centre at the
-/// centroid's height when it was needed (any frame beyond the paper's, or
-/// the lever in the ranking).
+/// paper's `view` frame first; with the footprint's rectangle when it was
+/// needed (any frame beyond the paper's, or the lever or the squareness in
+/// the ranking).
 pub fn candidates(
     view: &ObjectFrame,
     points: &[Point3<f64>],
     sensor: &Point3<f64>,
     up: &Vector3<f64>,
     config: &ApproachConfig,
-) -> (Vec<Candidate>, Option<Point3<f64>>) {
+) -> (Vec<Candidate>, Option<Footprint>) {
     let centroid = Point3::from(view.world_from_object.translation.vector);
     let spread = view.spread_m;
     let mut out: Vec<Candidate> = Vec::new();
@@ -239,13 +269,17 @@ pub fn candidates(
     // From above, the frames are centred on the footprint's rectangle (at
     // the centroid's height): the seen points' centroid leans towards the
     // faces the sensor sees, the rectangle of a box's top does not.
-    let needed =
-        config.top_down || config.tilted > 0 || config.side || config.lever_weight_rad_per_m > 0.0;
-    let rect = if needed {
-        footprint_rectangle(points, &up)
+    let needed = config.top_down
+        || config.tilted > 0
+        || config.side
+        || config.lever_weight_rad_per_m > 0.0
+        || config.square_weight_rad > 0.0;
+    let footprint = if needed {
+        footprint_box(points, &up)
     } else {
         None
     };
+    let rect = footprint.map(|(y, c, _)| (y, c));
     let centre = rect.as_ref().map(|(_, c)| {
         Point3::from(
             c.coords - up.as_ref() * c.coords.dot(&up) + up.as_ref() * centroid.coords.dot(&up),
@@ -318,7 +352,10 @@ pub fn candidates(
             );
         }
     }
-    (out, centre)
+    let footprint = footprint
+        .zip(centre)
+        .map(|((long, _, fill), centre)| Footprint { centre, long, fill });
+    (out, footprint)
 }
 
 #[cfg(test)]

@@ -453,6 +453,13 @@ pub struct ApproachConfig {
     /// unseen far side make an object wider than its points show, so the
     /// narrower way across is the safer closing (the naive planner's rule).
     pub width_weight_rad: f64,
+    /// Ranking: score per radian the closing axis turns (horizontally)
+    /// from the footprint rectangle's sides, 0–45°, where the footprint
+    /// fills its rectangle like a box's (in full from 95 %, none under
+    /// 85 %). A box's silhouette edges are parallel in any view's
+    /// projection whatever its yaw, so δ cannot tell a grip across its faces
+    /// from one 24° off them, which needs μ 0.67. 0 in the paper.
+    pub square_weight_rad: f64,
     /// Estimate the surface's slope where each pad first touches (the
     /// points under the pad within the pad's compliance of its outermost
     /// one, the side's profile across and along the pad) and reject a
@@ -501,6 +508,7 @@ impl Default for ApproachConfig {
             tilt_weight_rad: 0.05,
             level_weight_rad: 0.3,
             width_weight_rad: 0.4,
+            square_weight_rad: 1.0,
             lever_weight_rad_per_m: 10.0,
             contact_tilt: true,
             max_contact_tilt_rad: 0.6,
@@ -537,6 +545,7 @@ impl ApproachConfig {
             tilt_weight_rad: 0.0,
             level_weight_rad: 0.0,
             width_weight_rad: 0.0,
+            square_weight_rad: 0.0,
             lever_weight_rad_per_m: 0.0,
             contact_tilt: false,
             max_contact_tilt_rad: 0.6,
@@ -736,6 +745,7 @@ impl PlannerConfig {
         )?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
         non_negative("approach.width_weight_rad", a.width_weight_rad, 100.0)?;
+        non_negative("approach.square_weight_rad", a.square_weight_rad, 100.0)?;
         non_negative("approach.max_occluded", a.max_occluded, 1.0)?;
         non_negative("approach.occluded_weight_rad", a.occluded_weight_rad, 100.0)?;
         non_negative("approach.table_weight_rad", a.table_weight_rad, 100.0)?;

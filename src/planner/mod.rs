@@ -315,7 +315,7 @@ fn search_target(
 ) -> Option<TargetSearch> {
     let t = Instant::now();
     let view = object_frame::object_frame(target, sensor_world, up)?;
-    let (candidates, footprint_centre) =
+    let (candidates, footprint) =
         approach::candidates(&view, target, sensor_world, up, &config.approach);
     let info = object_info(&view, target, segmentation, table, rank);
     // Only scene points the hand could reach from any frame matter.
@@ -334,7 +334,7 @@ fn search_target(
         .collect();
     d.object_frame_ms += ms(t);
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
-    let mass_centre = footprint_centre.unwrap_or(centroid);
+    let mass_centre = footprint.map_or(centroid, |f| f.centre);
     let shadow = config
         .approach
         .occlusion_check
@@ -378,6 +378,22 @@ fn search_target(
                 0.0
             }
         };
+        // How far the closing axis turns from the footprint rectangle's
+        // sides (0–45°), counted fully where the footprint fills 95 % of its
+        // rectangle or more (a box), not at all under 85 % (a disc's 79 %):
+        // a box's silhouette edges stay parallel in the view's projection
+        // whatever its yaw, so δ cannot tell a grip square to its faces.
+        let misaligned = match footprint {
+            Some(fp) if a.square_weight_rad > 0.0 => {
+                let xh = (fr.x() - up * fr.x().dot(up))
+                    .try_normalize(1e-9)
+                    .unwrap_or(fp.long);
+                let off = xh.dot(&fp.long).abs().clamp(0.0, 1.0).acos();
+                let off = off.min(std::f64::consts::FRAC_PI_2 - off).max(0.0);
+                off * ((fp.fill - 0.85) / 0.1).clamp(0.0, 1.0)
+            }
+            _ => 0.0,
+        };
         for (k, e) in f.evaluated.iter().enumerate() {
             if e.verdict != Verdict::Accepted {
                 continue;
@@ -392,6 +408,7 @@ fn search_target(
                 (d - up * d.dot(up)).norm()
             });
             let score = e.window.score
+                + a.square_weight_rad * misaligned
                 + a.lever_weight_rad_per_m * lever
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
