@@ -472,4 +472,21 @@ mod tests {
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].name, "view");
     }
+
+    #[test]
+    fn a_box_fills_its_footprint_rectangle_and_a_disc_a_quarter_less() {
+        let (_, _, fill) = footprint_box(&block(), &Vector3::z()).unwrap();
+        assert!(fill > 0.99, "block {fill}");
+        let disc: Vec<Point3<f64>> = (0..720)
+            .map(|i| {
+                let a = (i as f64 / 2.0).to_radians();
+                Point3::new(0.4 + 0.04 * a.cos(), 0.04 * a.sin(), 0.05)
+            })
+            .collect();
+        let (_, _, fill) = footprint_box(&disc, &Vector3::z()).unwrap();
+        assert!(
+            (fill - std::f64::consts::FRAC_PI_4).abs() < 0.01,
+            "disc {fill}"
+        );
+    }
 }
