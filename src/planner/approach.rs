@@ -278,14 +278,15 @@ pub fn candidates(
         footprint_box(points, &up)
     } else {
         None
-    };
-    let rect = footprint.map(|(y, c, _)| (y, c));
-    let centre = rect.as_ref().map(|(_, c)| {
-        Point3::from(
+    }
+    .map(|(long, c, fill)| Footprint {
+        centre: Point3::from(
             c.coords - up.as_ref() * c.coords.dot(&up) + up.as_ref() * centroid.coords.dot(&up),
-        )
+        ),
+        long,
+        fill,
     });
-    let above = centre.unwrap_or(centroid);
+    let above = footprint.map_or(centroid, |f| f.centre);
     if config.top_down {
         push(
             "top_down".into(),
@@ -305,7 +306,7 @@ pub fn candidates(
     if config.top_down {
         // The footprint's least-area rectangle: its sides run along a box's
         // faces even when the footprint is square and PCA is arbitrary.
-        if let Some((y, _)) = rect {
+        if let Some(Footprint { long: y, .. }) = footprint {
             let frame = with_axes(&above, y.cross(&up), y, *up, spread);
             push("top_down_rect".into(), frame, false, true);
         }
@@ -322,7 +323,7 @@ pub fn candidates(
     // the other pair of faces — square to them, as a box needs. Round
     // things have no preferred faces, and any such pair serves.
     let mut azimuths: Vec<(usize, Vector3<f64>)> = Vec::new();
-    if let Some((u, _)) = rect {
+    if let Some(Footprint { long: u, .. }) = footprint {
         let v = up.cross(&u);
         for (k, a) in [u, -u, v, -v].into_iter().enumerate() {
             if a.dot(&toward) > 0.2 {
@@ -352,9 +353,6 @@ pub fn candidates(
             );
         }
     }
-    let footprint = footprint
-        .zip(centre)
-        .map(|((long, _, fill), centre)| Footprint { centre, long, fill });
     (out, footprint)
 }
 
