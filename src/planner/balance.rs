@@ -54,22 +54,19 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
     let k = (config.gripper.hand_width_m / step + 1e-9).floor() as usize + 1;
     let mut out = Vec::new();
     for run in &zone.runs {
-        // A run shorter than the hand is one window when it is the object's
-        // whole extent: every row outside it is a narrow end, not a wide part.
-        let whole = || {
-            contour.rows[..run.start]
-                .iter()
-                .chain(&contour.rows[run.end..])
-                .all(|r| r.width() < config.search.min_width_m)
-        };
-        let k = if run.len() >= k {
-            k
-        } else if config.search.short_runs && run.len() >= 3 && whole() {
-            run.len()
+        // A run shorter than the hand is one window (`search.short_runs`)
+        // when the pads can close on it alone: see [`short_run`].
+        let (span, k, centre) = if run.len() >= k {
+            (run.clone(), k, None)
+        } else if config.search.short_runs && run.len() >= 3 {
+            let Some((span, centre)) = short_run(contour, run, config) else {
+                continue;
+            };
+            (span.clone(), span.len(), Some(centre))
         } else {
             continue;
         };
-        for s in run.start..=run.end - k {
+        for s in span.start..=span.end - k {
             let rows = &contour.rows[s..s + k];
             let measured: Vec<_> = rows.iter().filter(|r| !r.bridged).collect();
             if measured.len() < 3 {
@@ -83,7 +80,7 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
             };
             let delta_rad = (left.angle_rad() - right.angle_rad()).abs();
             let slant_rad = left.angle_rad().abs().max(right.angle_rad().abs());
-            let y_center_m = (rows[0].y + rows[k - 1].y) / 2.0;
+            let y_center_m = centre.unwrap_or((rows[0].y + rows[k - 1].y) / 2.0);
             let width_max_m = rows.iter().map(|r| r.width()).fold(0.0, f64::max);
             let x_center_m = rows.iter().map(|r| (r.left + r.right) / 2.0).sum::<f64>() / k as f64;
             out.push(Window {
@@ -718,6 +715,56 @@ fn flattest_contact_slope(
     Some(flattest)
 }
 
+/// Where the hand goes on a graspable run shorter than the hand: the rows
+/// of the run under its pads and the pads' centre along Y, or `None`.
+///
+/// The run is the object's whole extent when every row outside it is
+/// narrower than `search.min_width_m` (a 2 cm block under a 4 cm pad): the
+/// hand centred on it. Otherwise the pads, centred on the run, also pass
+/// over rows beside it; a row that lies between the run's sides is touched
+/// by neither pad (a teddy's thin arms beside its body), any other would be
+/// (a bar's stem), so the hand slides along Y, away from such rows, until
+/// none is under its pads — as long as at least three rows of the run
+/// still are.
+fn short_run(
+    contour: &Contour,
+    run: &Range<usize>,
+    config: &PlannerConfig,
+) -> Option<(Range<usize>, f64)> {
+    let rows = &contour.rows;
+    let inside = &rows[run.clone()];
+    let mid = (inside[0].y + inside[inside.len() - 1].y) / 2.0;
+    let mut outside = rows[..run.start].iter().chain(&rows[run.end..]);
+    if outside.all(|r| r.width() < config.search.min_width_m) {
+        return Some((run.clone(), mid));
+    }
+    let lo = inside.iter().map(|r| r.left).fold(f64::INFINITY, f64::min);
+    let hi = inside
+        .iter()
+        .map(|r| r.right)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let clear = |r: &&Row| r.left >= lo && r.right <= hi;
+    // A row stands for the band ± step / 2 about its line.
+    let reach = config.gripper.hand_width_m / 2.0 + contour.step / 2.0;
+    let from = rows[..run.start]
+        .iter()
+        .rev()
+        .find(|r| !clear(r))
+        .map_or(f64::NEG_INFINITY, |r| r.y + reach);
+    let to = rows[run.end..]
+        .iter()
+        .find(|r| !clear(r))
+        .map_or(f64::INFINITY, |r| r.y - reach);
+    if from > to {
+        return None;
+    }
+    let centre = mid.clamp(from, to);
+    let under = |n: &usize| (rows[*n].y - centre).abs() <= config.gripper.hand_width_m / 2.0;
+    let first = run.clone().find(under)?;
+    let last = run.clone().rev().find(under)?;
+    (last + 1 - first >= 3).then_some((first..last + 1, centre))
+}
+
 /// Whether the points along the window's far side (the one facing away from
 /// the sensor: −X when `left`) lie on a surface square to the approach — a
 /// box's top seen to its far edge, where the seen boundary is the real one —
@@ -1218,6 +1265,58 @@ mod tests {
         let gap = depth_gap(&pts, &cfg).unwrap();
         assert!(gap > cfg.search.z_diff_max_m, "{gap}");
         assert!((gap - 0.028).abs() < 1e-9, "{gap}");
+    }
+
+    /// A contour with one row every 5 mm from y = 0, (left, right) each.
+    fn rows(sides: &[(f64, f64)]) -> Contour {
+        Contour {
+            y_min: 0.0,
+            step: 0.005,
+            rows: sides
+                .iter()
+                .enumerate()
+                .map(|(n, &(left, right))| Row {
+                    y: 0.005 * n as f64,
+                    left,
+                    right,
+                    bridged: false,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_short_body_between_thin_limbs_is_one_window_and_a_bar_pushes_the_hand_off() {
+        let cfg = PlannerConfig::default();
+        let windows_of = |c: &Contour, cfg: &PlannerConfig| {
+            let z = graspable_zone(c, cfg.search.min_width_m, 0.09);
+            windows(c, &z, cfg)
+        };
+        // A body 2 cm across over five rows (2 cm: shorter than the 4 cm
+        // pads); past a narrow neck at either end, limbs 8 mm across — wide
+        // enough to be graspable rows themselves, so the body is not the
+        // object's whole extent — within the body's sides: the pads over
+        // them touch neither.
+        let (body, neck, limb) = ((-0.01, 0.01), (-0.001, 0.001), (-0.004, 0.004));
+        let teddy = rows(&[limb, neck, body, body, body, body, body, neck, limb]);
+        let w = windows_of(&teddy, &cfg);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert_eq!(w[0].rows, 2..7);
+        assert!((w[0].y_center_m - 0.02).abs() < 1e-9, "{}", w[0].y_center_m);
+        // The paper wants a run as long as the hand: none.
+        assert!(windows_of(&teddy, &PlannerConfig::paper()).is_empty());
+        // A tee's stem (2 cm across, seven rows) below a bar wider than the
+        // gripper opens: the hand slides along the stem, its pads off the bar.
+        let bar = (-0.05, 0.05);
+        let tee = rows(&[body, body, body, body, body, body, body, bar, bar]);
+        let w = windows_of(&tee, &cfg);
+        assert_eq!(w.len(), 1, "{w:?}");
+        let pads_end = w[0].y_center_m + cfg.gripper.hand_width_m / 2.0;
+        assert!(
+            pads_end <= 0.035 - 0.0025 + 1e-9,
+            "the pads reach {pads_end}"
+        );
+        assert!(w[0].rows.len() >= 6, "{:?}", w[0].rows);
     }
 
     #[test]

@@ -222,8 +222,11 @@ pub struct SearchConfig {
     /// Most alternatives returned beside the best grasp.
     pub max_alternatives: u32,
     /// A graspable run shorter than the hand is one window when it is the
-    /// object's whole extent along Y (a 2 cm block under a 4 cm pad); the
-    /// paper requires a run at least as long as the hand.
+    /// object's whole extent along Y (a 2 cm block under a 4 cm pad), or
+    /// when the rows beside it under the pads lie between its sides (a
+    /// teddy's body between its thin arms), the hand slid along Y off any
+    /// row that does not; the paper requires a run at least as long as the
+    /// hand.
     pub short_runs: bool,
     /// Beyond the paper: largest angle between a side line and Y [rad].
     /// Two parallel sides that both slant (a box turned under the hand) meet
