@@ -256,9 +256,12 @@ fn a_tall_box_seen_from_low_is_gripped_near_its_middle() {
     // it, in its shadow. Rejecting every window whose pad is more than half
     // hidden (the rule before `approach.max_occluded`) leaves none from
     // above; ranked by the hidden share instead, the middle wins.
+    // (Windows past the box's ends came later: the hand over an end has
+    // less of a pad hidden, and the old rule would take it.)
     let mut old = PlannerConfig::default();
     old.approach.max_occluded = 0.5;
     old.approach.occluded_weight_rad = 0.0;
+    old.search.overhang_ends = false;
     let config = PlannerConfig::default();
     for yaw in [80.0f64, 90.0, 100.0] {
         let centre = [0.45, 0.0];

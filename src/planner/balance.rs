@@ -54,20 +54,27 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
     let k = (config.gripper.hand_width_m / step + 1e-9).floor() as usize + 1;
     let mut out = Vec::new();
     for run in &zone.runs {
-        // A run shorter than the hand is one window (`search.short_runs`)
-        // when the pads can close on it alone: see [`short_run`].
-        let (span, k, centre) = if run.len() >= k {
-            (run.clone(), k, None)
+        // Each window: its rows, and the pads' centre along Y where it is
+        // not the rows' middle. A run shorter than the hand is one window
+        // (`search.short_runs`) when the pads can close on it alone: see
+        // [`short_run`].
+        let mut spans: Vec<(Range<usize>, Option<f64>)> = Vec::new();
+        if run.len() >= k {
+            spans.extend((run.start..=run.end - k).map(|s| (s..s + k, None)));
+            if config.search.overhang_ends {
+                spans.extend(overhanging(contour, run, k));
+            }
         } else if config.search.short_runs && run.len() >= 3 {
             let Some((span, centre)) = short_run(contour, run, config) else {
                 continue;
             };
-            (span.clone(), span.len(), Some(centre))
+            spans.push((span, Some(centre)));
         } else {
             continue;
-        };
-        for s in span.start..=span.end - k {
-            let rows = &contour.rows[s..s + k];
+        }
+        for (span, centre) in spans {
+            let (s, k) = (span.start, span.len());
+            let rows = &contour.rows[span];
             let measured: Vec<_> = rows.iter().filter(|r| !r.bridged).collect();
             if measured.len() < 3 {
                 continue;
@@ -715,6 +722,39 @@ fn flattest_contact_slope(
     Some(flattest)
 }
 
+/// `search.overhang_ends`: where `run` (of at least `k` rows, the hand's
+/// width) reaches an end of the contour, windows whose pads reach past that
+/// end by a quarter and by half of their width: their rows, and the pads'
+/// centre along Y. Past the end the pads meet nothing; the windows fully on
+/// the object all take in what lies a hand's width from the end — a bar's
+/// free end whose other rows carry a stem (an L or T brick from above), a
+/// box's end beside a lid.
+fn overhanging(
+    contour: &Contour,
+    run: &Range<usize>,
+    k: usize,
+) -> Vec<(Range<usize>, Option<f64>)> {
+    let rows = &contour.rows;
+    let n = rows.len();
+    let mut out = Vec::new();
+    for past in [k / 4, k / 2] {
+        if past == 0 || k - past < 3 {
+            continue;
+        }
+        let shift = past as f64 * contour.step / 2.0;
+        let middle = |r: &Range<usize>| (rows[r.start].y + rows[r.end - 1].y) / 2.0;
+        if run.start == 0 {
+            let r = 0..k - past;
+            out.push((r.clone(), Some(middle(&r) - shift)));
+        }
+        if run.end == n {
+            let r = n - (k - past)..n;
+            out.push((r.clone(), Some(middle(&r) + shift)));
+        }
+    }
+    out
+}
+
 /// Where the hand goes on a graspable run shorter than the hand: the rows
 /// of the run under its pads and the pads' centre along Y, or `None`.
 ///
@@ -1317,6 +1357,32 @@ mod tests {
             "the pads reach {pads_end}"
         );
         assert!(w[0].rows.len() >= 6, "{:?}", w[0].rows);
+    }
+
+    #[test]
+    fn a_bars_free_end_is_gripped_with_the_pads_past_it_and_off_the_stem() {
+        // An L brick from above, Y along its bar (2 cm across): seven rows of
+        // bar, then two with the stem along +X — nine rows, one hand's width.
+        let (bar, stem) = ((-0.01, 0.01), (-0.01, 0.04));
+        let l = rows(&[bar, bar, bar, bar, bar, bar, bar, stem, stem]);
+        let z = graspable_zone(&l, 0.005, 0.09);
+        let clear_of_stem = |w: &&Window| w.rows.end <= 7;
+        let cfg = PlannerConfig::default();
+        let w = windows(&l, &z, &cfg);
+        let best = &w[0];
+        assert!(clear_of_stem(&best), "{best:?}");
+        assert!(best.delta_rad < 1e-9, "{}", best.delta_rad);
+        // The pads (4 cm) reach past the bar's free end (y = 0), not the stem
+        // (its rows from y = 0.0325).
+        let hw = cfg.gripper.hand_width_m / 2.0;
+        assert!(best.y_center_m - hw < 0.0, "{}", best.y_center_m);
+        assert!(best.y_center_m + hw < 0.0325, "{}", best.y_center_m);
+        // Windows only on the object all take in the stem.
+        let mut on = cfg.clone();
+        on.search.overhang_ends = false;
+        let w = windows(&l, &z, &on);
+        assert!(!w.is_empty());
+        assert!(!w.iter().any(|w| clear_of_stem(&w)), "{w:?}");
     }
 
     #[test]

@@ -37,6 +37,7 @@ impl PlannerConfig {
         c.isolate.merge_overhangs = false;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
+        c.search.overhang_ends = false;
         c.search.center_weight_rad_per_m = 0.1;
         c.search.max_slant_rad = std::f64::consts::FRAC_PI_2;
         c.search.slant_weight = 0.0;
@@ -228,6 +229,12 @@ pub struct SearchConfig {
     /// row that does not; the paper requires a run at least as long as the
     /// hand.
     pub short_runs: bool,
+    /// Where a graspable run reaches an end of the object along Y, also
+    /// windows whose pads reach past that end by a quarter and by half of
+    /// the hand's width (the pads centred off the object's end): a bar's
+    /// free end beside an L or T brick's stem, which every window fully on
+    /// the object takes in. The paper's windows lie on the object.
+    pub overhang_ends: bool,
     /// Beyond the paper: largest angle between a side line and Y [rad].
     /// Two parallel sides that both slant (a box turned under the hand) meet
     /// the pads at that angle, and need μ ≥ tan of it; the paper checks δ
@@ -266,6 +273,7 @@ impl Default for SearchConfig {
             max_slant_rad: 0.3,
             slant_weight: 1.0,
             short_runs: true,
+            overhang_ends: true,
             xoz_common_band: true,
             contact_rows: true,
             contact_band_m: 0.004,
