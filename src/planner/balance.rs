@@ -726,9 +726,9 @@ fn flattest_contact_slope(
 /// width) reaches an end of the contour, windows whose pads reach past that
 /// end by a quarter and by half of their width: their rows, and the pads'
 /// centre along Y. Past the end the pads meet nothing; the windows fully on
-/// the object all take in what lies a hand's width from the end — a bar's
-/// free end whose other rows carry a stem (an L or T brick from above), a
-/// box's end beside a lid.
+/// the object all take in what lies a hand's width from the end — for a
+/// bar's free end shorter than the pads, the rows that carry its stem (an
+/// L or T brick from above).
 fn overhanging(
     contour: &Contour,
     run: &Range<usize>,
