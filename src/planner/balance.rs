@@ -73,8 +73,7 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
             continue;
         }
         for (span, centre) in spans {
-            let (s, k) = (span.start, span.len());
-            let rows = &contour.rows[span];
+            let rows = &contour.rows[span.clone()];
             let measured: Vec<_> = rows.iter().filter(|r| !r.bridged).collect();
             if measured.len() < 3 {
                 continue;
@@ -87,11 +86,12 @@ pub fn windows(contour: &Contour, zone: &Zone, config: &PlannerConfig) -> Vec<Wi
             };
             let delta_rad = (left.angle_rad() - right.angle_rad()).abs();
             let slant_rad = left.angle_rad().abs().max(right.angle_rad().abs());
-            let y_center_m = centre.unwrap_or((rows[0].y + rows[k - 1].y) / 2.0);
+            let y_center_m = centre.unwrap_or_else(|| middle_y(rows));
             let width_max_m = rows.iter().map(|r| r.width()).fold(0.0, f64::max);
-            let x_center_m = rows.iter().map(|r| (r.left + r.right) / 2.0).sum::<f64>() / k as f64;
+            let x_center_m =
+                rows.iter().map(|r| (r.left + r.right) / 2.0).sum::<f64>() / rows.len() as f64;
             out.push(Window {
-                rows: s..s + k,
+                rows: span,
                 y_center_m,
                 left,
                 right,
@@ -722,6 +722,11 @@ fn flattest_contact_slope(
     Some(flattest)
 }
 
+/// Midway between the first and last of `rows` along Y [m].
+fn middle_y(rows: &[Row]) -> f64 {
+    (rows[0].y + rows[rows.len() - 1].y) / 2.0
+}
+
 /// `search.overhang_ends`: where `run` (of at least `k` rows, the hand's
 /// width) reaches an end of the contour, windows whose pads reach past that
 /// end by a quarter and by half of their width: their rows, and the pads'
@@ -742,14 +747,13 @@ fn overhanging(
             continue;
         }
         let shift = past as f64 * contour.step / 2.0;
-        let middle = |r: &Range<usize>| (rows[r.start].y + rows[r.end - 1].y) / 2.0;
         if run.start == 0 {
             let r = 0..k - past;
-            out.push((r.clone(), Some(middle(&r) - shift)));
+            out.push((r.clone(), Some(middle_y(&rows[r]) - shift)));
         }
         if run.end == n {
             let r = n - (k - past)..n;
-            out.push((r.clone(), Some(middle(&r) + shift)));
+            out.push((r.clone(), Some(middle_y(&rows[r]) + shift)));
         }
     }
     out
@@ -773,7 +777,7 @@ fn short_run(
 ) -> Option<(Range<usize>, f64)> {
     let rows = &contour.rows;
     let inside = &rows[run.clone()];
-    let mid = (inside[0].y + inside[inside.len() - 1].y) / 2.0;
+    let mid = middle_y(inside);
     let mut outside = rows[..run.start].iter().chain(&rows[run.end..]);
     if outside.all(|r| r.width() < config.search.min_width_m) {
         return Some((run.clone(), mid));
