@@ -14,6 +14,8 @@
 //! `support_gap_m` of the plane. That is what keeps a carton's front face, a
 //! wall or a floor seen from afar from being taken for a table.
 
+use std::ops::Range;
+
 use nalgebra::{Point3, Unit, Vector3};
 use rustc_hash::FxHashMap;
 
@@ -734,35 +736,62 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
         i
     }
     // Cells are in key order — x, then y, then z — so each (x, y) column's
-    // cells are one run sorted by z: one lookup per neighbouring column,
-    // 13 of them, instead of one per neighbouring cell, 62.
+    // cells are one run sorted by z, and the columns come in key order too.
+    // A column's neighbour (x + dx, y + dy) therefore only moves forward as
+    // the columns are walked: one cursor per offset finds it without a hash
+    // lookup (13 neighbouring columns instead of 62 neighbouring cells).
     let column = |x: i64, y: i64| pack([x, y, 0]);
-    let mut columns: FxHashMap<u64, (u32, u32)> = FxHashMap::default();
+    let mut columns: Vec<(u64, Range<usize>)> = Vec::new();
     for (c, &[x, y, _]) in cell_coords.iter().enumerate() {
-        columns
-            .entry(column(x, y))
-            .and_modify(|r| r.1 = c as u32 + 1)
-            .or_insert((c as u32, c as u32 + 1));
+        match columns.last_mut() {
+            Some((key, run)) if *key == column(x, y) => run.end = c + 1,
+            _ => columns.push((column(x, y), c..c + 1)),
+        }
     }
+    // Half of the stencil: each pair of cells once.
+    const OFFSETS: [(i64, i64); 13] = [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, -2),
+        (1, -1),
+        (1, 0),
+        (1, 1),
+        (1, 2),
+        (2, -2),
+        (2, -1),
+        (2, 0),
+        (2, 1),
+        (2, 2),
+    ];
+    let mut cursors = [0usize; OFFSETS.len()];
     let tol2 = tolerance * tolerance;
-    for (c, &[x, y, z]) in cell_coords.iter().enumerate() {
-        for dx in 0..=2i64 {
-            for dy in -2..=2i64 {
-                // Half of the stencil: each pair of cells once.
-                if dx == 0 && dy < 0 {
-                    continue;
-                }
-                let Some(&(start, end)) = columns.get(&column(x + dx, y + dy)) else {
-                    continue;
-                };
-                let run = &cell_coords[start as usize..end as usize];
-                let lowest = if dx == 0 && dy == 0 { z + 1 } else { z - 2 };
-                let first = run.partition_point(|cc| cc[2] < lowest);
-                for (k, cc) in run.iter().enumerate().skip(first) {
+    for (_, own) in &columns {
+        let [x, y, _] = cell_coords[own.start];
+        let mut neighbours: [Option<Range<usize>>; OFFSETS.len()] = Default::default();
+        for (n, &(dx, dy)) in OFFSETS.iter().enumerate() {
+            let key = column(x + dx, y + dy);
+            let cursor = &mut cursors[n];
+            while *cursor < columns.len() && columns[*cursor].0 < key {
+                *cursor += 1;
+            }
+            neighbours[n] = columns
+                .get(*cursor)
+                .filter(|(k, _)| *k == key)
+                .map(|(_, run)| run.clone());
+        }
+        for c in own.clone() {
+            let z = cell_coords[c][2];
+            for (n, run) in neighbours.iter().enumerate() {
+                let Some(run) = run else { continue };
+                let cells = &cell_coords[run.clone()];
+                let lowest = if n == 0 { z + 1 } else { z - 2 };
+                let first = cells.partition_point(|cc| cc[2] < lowest);
+                for (k, cc) in cells.iter().enumerate().skip(first) {
                     if cc[2] > z + 2 {
                         break;
                     }
-                    let o = start + k as u32;
+                    let o = (run.start + k) as u32;
                     let (a, b) = (find(&mut parent, c as u32), find(&mut parent, o));
                     if a == b {
                         continue;
