@@ -168,7 +168,8 @@ pub const CONTACT_BAND_M: f64 = 0.003;
 
 /// Stage G: boundary depths of `window` from object-frame `points`. With
 /// `common_band`, each side's mean is taken over the depths both sides were
-/// seen at (when they overlap at all).
+/// seen at, and where they were seen at no common depth, the gap between
+/// the two sides' depth ranges.
 pub fn xoz(
     window: &Window,
     contour: &Contour,
@@ -223,11 +224,23 @@ pub fn xoz(
     // The band both sides were seen in, give or take 2 mm of depth noise (a
     // box's far side may be seen at its top edge only: a band of width 0).
     let (lo, hi) = (lo1.max(lo2) - 0.002, hi1.min(hi2) + 0.002);
-    // Both sides need points in the common band; else the plain means.
-    let common = (common_band && lo <= hi)
-        .then(|| mean_within(&left, lo, hi).zip(mean_within(&right, lo, hi)))
-        .flatten();
-    let (z1, z2) = common.unwrap_or_else(|| (mean(&left), mean(&right)));
+    // Both sides need points in the common band. Seen at no common depth
+    // (the far face of a box from above at its top edge only, the near one
+    // below its rim), the two ends that come nearest: how far apart the
+    // sides were seen, as the pads' contact check measures it.
+    let (z1, z2) = if !common_band {
+        (mean(&left), mean(&right))
+    } else if lo > hi {
+        if lo1 > hi2 {
+            (lo1, hi2)
+        } else {
+            (hi1, lo2)
+        }
+    } else {
+        mean_within(&left, lo, hi)
+            .zip(mean_within(&right, lo, hi))
+            .unwrap_or_else(|| (mean(&left), mean(&right)))
+    };
     let touch = |(s, n): (f64, usize), fallback: f64| if n > 0 { s / n as f64 } else { fallback };
     let z_contact = touch(touch_left, z1).max(touch(touch_right, z2));
     Some(Xoz {
@@ -1402,6 +1415,31 @@ mod tests {
         // A window in the flare has a clearly larger δ.
         let worst = w.iter().map(|w| w.delta_rad).fold(0.0, f64::max);
         assert!(worst > 0.3, "{worst}");
+    }
+
+    #[test]
+    fn sides_seen_at_no_common_depth_are_as_far_apart_as_their_ranges() {
+        // A box from above: its far face seen at its top edge only (z 0.081
+        // to 0.086 m), its near face only below the rim (0.052 to 0.075 m).
+        let mut pts = Vec::new();
+        for i in 0..=40 {
+            let y = -0.02 + 0.001 * i as f64;
+            for k in 0..=5 {
+                pts.push(Point3::new(-0.03, y, 0.081 + 0.001 * k as f64));
+            }
+            for k in 0..=23 {
+                pts.push(Point3::new(0.03, y, 0.052 + 0.001 * k as f64));
+            }
+        }
+        let c = contour(&pts, 0.005).unwrap();
+        let z = graspable_zone(&c, 0.005, 0.09);
+        let w = windows(&c, &z, &PlannerConfig::default()).remove(0);
+        let gap = xoz(&w, &c, &pts, 0.006, true).unwrap();
+        assert!((gap.z_diff_m - 0.006).abs() < 1e-9, "{gap:?}");
+        assert!((gap.z1_m - 0.081).abs() < 1e-9 && (gap.z2_m - 0.075).abs() < 1e-9);
+        // The paper's plain means: 0.0835 against 0.0635.
+        let means = xoz(&w, &c, &pts, 0.006, false).unwrap();
+        assert!((means.z_diff_m - 0.020).abs() < 1e-9, "{means:?}");
     }
 
     /// The front half of an upright cylinder (r = 0.04 m, axis at z = 0,

@@ -244,8 +244,11 @@ pub struct SearchConfig {
     pub slant_weight: f64,
     /// Stage G compares the two sides' boundary depths over the depth band
     /// both sides were seen in, so a side seen deeper (a box's front face
-    /// from above) does not fail a grasp on parallel walls; the paper takes
-    /// each side's mean over all its boundary points.
+    /// from above) does not fail a grasp on parallel walls; sides seen at no
+    /// common depth are compared by the gap between their depth ranges (a
+    /// box from above: its far face seen at its top edge only, its near face
+    /// below the rim). The paper takes each side's mean over all its
+    /// boundary points.
     pub xoz_common_band: bool,
     /// Stage F fits each side's line over the window's rows the pad
     /// touches — those within `contact_band_m` of the side's outermost —
