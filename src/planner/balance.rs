@@ -147,9 +147,10 @@ fn side_line(rows: &[&Row], right: bool, config: &PlannerConfig) -> Option<SideL
 /// Stage G's figures for one window.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct Xoz {
-    /// Mean z of the left boundary points [m].
+    /// Mean z of the left boundary points (over the common band, or the
+    /// end of their range nearest the right's when there is none) [m].
     pub z1_m: f64,
-    /// Mean z of the right boundary points [m].
+    /// The same for the right boundary points [m].
     pub z2_m: f64,
     /// |Z1 − Z2| [m].
     pub z_diff_m: f64,
@@ -237,6 +238,8 @@ pub fn xoz(
             (hi1, lo2)
         }
     } else {
+        // Ranges 2–4 mm apart meet within the noise allowance, yet one side
+        // has no point in the band: the plain means, as before the gap.
         mean_within(&left, lo, hi)
             .zip(mean_within(&right, lo, hi))
             .unwrap_or_else(|| (mean(&left), mean(&right)))
