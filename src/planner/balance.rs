@@ -293,6 +293,8 @@ pub enum Verdict {
     },
     /// Points of the cloud inside the hand's swept volume.
     Cloud {
+        /// Counted until past `collision.max_points_in_finger`: one more
+        /// than it forgives.
         points: usize,
     },
     /// Where a pad first touches, the surface's normal is tilted from the
@@ -1100,12 +1102,16 @@ fn check_hand(hand: &HandInObject, obstacles: &Obstacles<'_>, config: &PlannerCo
             };
         }
     }
+    // Counted only until the forgiven number is passed: the verdict is the
+    // same, and a hand sweeping through the object stops at its first few.
+    let forgiven = config.collision.max_points_in_finger as usize;
     let inside = obstacles
         .points
         .iter()
         .filter(|p| boxes.iter().any(|b| b.contains(p)))
+        .take(forgiven + 1)
         .count();
-    if inside > config.collision.max_points_in_finger as usize {
+    if inside > forgiven {
         return Verdict::Cloud { points: inside };
     }
     Verdict::Accepted

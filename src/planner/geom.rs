@@ -39,6 +39,16 @@ impl SplitMix64 {
     }
 }
 
+/// `x.floor() as i64`, the same for every `x` (NaN, infinities and
+/// saturation included), without a call: the build targets baseline
+/// x86-64, which has no rounding instruction, so `f64::floor` is a
+/// library function, and it was a tenth of the voxel stages.
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_sub((x < t as f64) as i64)
+}
+
 /// A unit vector orthogonal to unit `z` (deterministic).
 pub fn any_orthogonal(z: &Vector3<f64>) -> Vector3<f64> {
     let helper = if z.x.abs() < 0.9 {
@@ -286,6 +296,41 @@ impl SideLine {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn floor_i64_is_floor_as_i64_everywhere() {
+        let cases = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999,
+            -2.000_001,
+            1e-300,
+            -1e-300,
+            4.5e15,
+            -4.5e15,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            f64::MIN,
+        ];
+        for x in cases {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+        let mut rng = SplitMix64::new(3);
+        for _ in 0..10_000 {
+            let x = (rng.unit() - 0.5) * 2e3;
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -20,7 +20,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use rustc_hash::FxHashMap;
 
 use super::config::{CloudMode, IsolateConfig, PlannerConfig, TargetSelect};
-use super::geom::{principal, ransac_plane, Plane, SplitMix64};
+use super::geom::{floor_i64, principal, ransac_plane, Plane, SplitMix64};
 use crate::cloud::{is_finite, PointCloud};
 
 /// Coordinates beyond this are treated as invalid [m] (keeps voxel keys exact).
@@ -538,7 +538,7 @@ fn merge_overhangs(
         return clusters;
     }
     // The standing clusters' points in cells of the tolerance across the table.
-    let key = |(a, b): (f64, f64)| ((a / cell).floor() as i64, (b / cell).floor() as i64);
+    let key = |(a, b): (f64, f64)| (floor_i64(a / cell), floor_i64(b / cell));
     // Each point: its cluster, its height over the table, where it is across.
     type Below = (usize, f64, (f64, f64));
     let mut grid: FxHashMap<(i64, i64), Vec<Below>> = FxHashMap::default();
@@ -655,7 +655,7 @@ fn select<'a>(
 /// Packs a voxel index triple into one key (21 bits per axis).
 #[inline]
 fn voxel_key(p: &Point3<f64>, size: f64) -> u64 {
-    let k = |v: f64| ((v / size).floor() as i64 + (1 << 20)) as u64 & 0x1F_FFFF;
+    let k = |v: f64| (floor_i64(v / size) + (1 << 20)) as u64 & 0x1F_FFFF;
     (k(p.x) << 42) | (k(p.y) << 21) | k(p.z)
 }
 
@@ -696,9 +696,9 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
     let cell_size = tolerance / 2.0;
     let cell_of = |p: &Point3<f64>| {
         [
-            (p.x / cell_size).floor() as i64,
-            (p.y / cell_size).floor() as i64,
-            (p.z / cell_size).floor() as i64,
+            floor_i64(p.x / cell_size),
+            floor_i64(p.y / cell_size),
+            floor_i64(p.z / cell_size),
         ]
     };
     let pack = |c: [i64; 3]| {
