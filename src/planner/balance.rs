@@ -474,12 +474,7 @@ pub fn evaluate(
     // keeping the clearance on the seen side.
     let far = if along > 0.0 { -1.0 } else { 1.0 };
     let placed = |opening_m: f64, margin_m: f64| {
-        let slack = ((opening_m - window.width_max_m) / 2.0 - g.clearance_m).max(0.0);
-        let shift = if config.approach.unseen_shift {
-            (unseen * window.width_max_m / 2.0).min(slack)
-        } else {
-            0.0
-        };
+        let shift = far_shift(window.width_max_m, opening_m, along, unseen, config);
         let moved = Window {
             x_center_m: window.x_center_m + far * shift,
             ..window.clone()
@@ -854,6 +849,27 @@ fn flat_far_side(window: &Window, contour: &Contour, points: &[Point3<f64>], lef
     super::geom::principal(&near).is_some_and(|pc| pc.axes[2].z.abs() > 0.85)
 }
 
+/// How far the hand opened to `opening_m` moves towards the far side of a
+/// window `width_m` wide, where the closing axis runs `along` the view and
+/// `unseen` is the share the far side is opened for
+/// (`approach.unseen_shift`, `approach.tight_fit_room_m`: the object
+/// nearly fills the gripper, not just a tight opening).
+fn far_shift(width_m: f64, opening_m: f64, along: f64, unseen: f64, config: &PlannerConfig) -> f64 {
+    let a = &config.approach;
+    if !a.unseen_shift {
+        return 0.0;
+    }
+    let each_side = (opening_m - width_m) / 2.0;
+    let shift = (unseen * width_m / 2.0).min((each_side - config.gripper.clearance_m).max(0.0));
+    let fills = (config.gripper.max_opening_m - width_m) / 2.0 < a.tight_fit_room_m;
+    if unseen == 0.0 && along.abs() > 0.05 && fills {
+        let share = along.abs() * a.unseen_opening;
+        let room = (each_side - a.tight_fit_clearance_m).max(0.0);
+        return shift.max((share * width_m / 2.0).min(room));
+    }
+    shift
+}
+
 /// The hand on `window` opened to `opening_m`: as deep as the object's front
 /// allows (backed off above the table if so configured), then the depth,
 /// occlusion and collision checks.
@@ -1161,6 +1177,33 @@ mod tests {
         tcp: [0.0, 0.0, 0.0],
         opening_m: 0.1,
     };
+
+    #[test]
+    fn a_tight_fit_moves_towards_the_far_side_until_the_seen_side_keeps_its_clearance() {
+        let cfg = PlannerConfig::default();
+        // 9 cm seen in a 10 cm hand, the far side reading flat (no unseen
+        // share), the closing axis half along the view: 5 mm each side, so
+        // the hand moves 2.5 mm, leaving the seen side 2.5 mm.
+        let s = far_shift(0.09, 0.1, 0.5, 0.0, &cfg);
+        assert!((s - 0.0025).abs() < 1e-12, "{s}");
+        // Room to spare (2.5 cm each side): a flat far side is trusted.
+        assert_eq!(far_shift(0.05, 0.1, 0.5, 0.0, &cfg), 0.0);
+        // Closing square to the view: the far side is seen.
+        assert_eq!(far_shift(0.09, 0.1, 0.02, 0.0, &cfg), 0.0);
+        // A far side read as rounded keeps the shift as before: half the
+        // unseen share, as far as `gripper.clearance_m` on the seen side.
+        let s = far_shift(0.085, 0.1, 0.5, 0.5, &cfg);
+        assert!(
+            (s - (0.0075 - cfg.gripper.clearance_m)).abs() < 1e-12,
+            "{s}"
+        );
+        // A little over the room on each side: no shift beyond the old one.
+        assert_eq!(far_shift(0.078, 0.1, 0.5, 0.0, &cfg), 0.0);
+        // A small object in a tight opening does not fill the gripper.
+        assert_eq!(far_shift(0.03, 0.039, 0.5, 0.0, &cfg), 0.0);
+        // The paper does not shift.
+        assert_eq!(far_shift(0.09, 0.1, 0.5, 0.0, &PlannerConfig::paper()), 0.0);
+    }
 
     #[test]
     fn the_room_around_the_fingers_is_the_distance_past_the_forgiven_points() {

@@ -433,6 +433,17 @@ pub struct ApproachConfig {
     /// `gripper.clearance_m`. Opened symmetrically, the far finger got only
     /// half the margin the unseen side needs.
     pub unseen_shift: bool,
+    /// Where the object nearly fills the gripper (less than this left on
+    /// each side of its seen width, fully open) and the closing axis runs along the
+    /// view, a far side that reads flat is not trusted: the hand still
+    /// moves towards it by the unseen share, as far as the seen side keeps
+    /// `tight_fit_clearance_m`. A lying bleach bottle 9.5–9.9 cm across,
+    /// seen 8.2–8.6 cm wide, was gripped centred on what was seen and the
+    /// far fingertip met its flank; the near side is the one the sensor
+    /// measured. 0 turns it off (the paper) [m].
+    pub tight_fit_room_m: f64,
+    /// The seen side's clearance for that shift [m].
+    pub tight_fit_clearance_m: f64,
     /// Open the gripper fully where nothing else is in the way (the tight
     /// opening, seen width + clearance, only where the wide one collides):
     /// sides seen at a grazing angle — a can from above — are wider than
@@ -515,6 +526,8 @@ impl Default for ApproachConfig {
             room_weight_rad: 0.3,
             unseen_opening: 1.0,
             unseen_shift: true,
+            tight_fit_room_m: 0.01,
+            tight_fit_clearance_m: 0.0025,
             open_wide: true,
             reach_contact: true,
             z_diff_weight_rad: 0.05,
@@ -551,6 +564,8 @@ impl ApproachConfig {
             room_weight_rad: 0.0,
             unseen_opening: 0.0,
             unseen_shift: false,
+            tight_fit_room_m: 0.0,
+            tight_fit_clearance_m: 0.0025,
             open_wide: false,
             reach_contact: false,
             // One frame, ranked as the paper ranks: δ (and the centre tie-break).
@@ -751,6 +766,12 @@ impl PlannerConfig {
         non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
         non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
         non_negative("approach.unseen_opening", a.unseen_opening, 10.0)?;
+        non_negative("approach.tight_fit_room_m", a.tight_fit_room_m, 0.1)?;
+        non_negative(
+            "approach.tight_fit_clearance_m",
+            a.tight_fit_clearance_m,
+            0.1,
+        )?;
         non_negative("approach.table_margin_m", a.table_margin_m, 0.1)?;
         non_negative(
             "approach.lever_weight_rad_per_m",
