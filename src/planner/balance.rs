@@ -860,14 +860,17 @@ fn far_shift(width_m: f64, opening_m: f64, along: f64, unseen: f64, config: &Pla
         return 0.0;
     }
     let each_side = (opening_m - width_m) / 2.0;
-    let shift = (unseen * width_m / 2.0).min((each_side - config.gripper.clearance_m).max(0.0));
-    let fills = (config.gripper.max_opening_m - width_m) / 2.0 < a.tight_fit_room_m;
-    if unseen == 0.0 && along.abs() > 0.05 && fills {
-        let share = along.abs() * a.unseen_opening;
-        let room = (each_side - a.tight_fit_clearance_m).max(0.0);
-        return shift.max((share * width_m / 2.0).min(room));
+    if unseen > 0.0 {
+        return (unseen * width_m / 2.0).min((each_side - config.gripper.clearance_m).max(0.0));
     }
-    shift
+    // The far side read flat (no unseen share): trusted unless the object
+    // nearly fills the gripper and the closing axis runs along the view.
+    let fills = (config.gripper.max_opening_m - width_m) / 2.0 < a.tight_fit_room_m;
+    if along.abs() > 0.05 && fills {
+        let share = along.abs() * a.unseen_opening;
+        return (share * width_m / 2.0).min((each_side - a.tight_fit_clearance_m).max(0.0));
+    }
+    0.0
 }
 
 /// The hand on `window` opened to `opening_m`: as deep as the object's front

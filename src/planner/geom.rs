@@ -42,7 +42,7 @@ impl SplitMix64 {
 /// `x.floor() as i64`, the same for every `x` (NaN, infinities and
 /// saturation included), without a call: the build targets baseline
 /// x86-64, which has no rounding instruction, so `f64::floor` is a
-/// library function, and it was a tenth of the voxel stages.
+/// library function (2.3 % of a learn0 plan under `perf`, 2026-12-21).
 #[inline]
 pub fn floor_i64(x: f64) -> i64 {
     let t = x as i64;
@@ -296,6 +296,8 @@ impl SideLine {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn floor_i64_is_floor_as_i64_everywhere() {
         let cases = [
@@ -330,8 +332,6 @@ mod tests {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
     }
-
-    use super::*;
 
     #[test]
     fn pca_finds_the_long_axis() {
