@@ -3,9 +3,11 @@
 //! object beside one too wide for the gripper. Each case also runs the
 //! paper's configuration, to show what the extension changes.
 
+mod common;
+
 use graspd::planner::{plan, Outcome, PlannerConfig};
 use graspd::sim::judge::judge;
-use graspd::sim::{look_at, Camera, Noise, Scene, Shape};
+use graspd::sim::{look_at, tabletop_view, Camera, Noise, Scene, Shape};
 use nalgebra::{Point3, Vector3};
 
 fn camera() -> Camera {
@@ -352,4 +354,57 @@ fn a_tall_block_turned_under_a_low_view_is_closed_square_to_its_faces() {
         worst_without > 10.0,
         "without the squareness term every grasp was square too ({worst_without:.1}°): the case tests nothing"
     );
+}
+
+#[test]
+fn the_footprint_fallback_holds_a_mug_where_every_window_is_blocked() {
+    // The YCB mug's lip is 9.3 cm across, wider than any graspable row
+    // (10 cm − 2 × 5 mm). Seen steeply from above, some views leave only
+    // windows that are blocked: no view would help, and the naive
+    // planner's hand — from above at the footprint's centre, fully open —
+    // holds it. Everywhere else the fallback changes nothing.
+    let Some(path) = common::data_file("objects/ycb/025_mug.obj") else {
+        return;
+    };
+    let mug = Shape::load(path.to_str().unwrap()).expect("the YCB mug loads");
+    let config = PlannerConfig::default();
+    let mut off = config.clone();
+    off.approach.footprint_fallback = false;
+    let (mut rescued, mut held) = (0, 0);
+    for yaw in (0..16).map(|k| f64::from(k) * 22.5) {
+        for elevation in [65.0f64, 70.0, 75.0, 80.0, 85.0] {
+            let view = tabletop_view(
+                mug.clone(),
+                yaw.to_radians(),
+                0.7,
+                elevation.to_radians(),
+                0.0,
+                &camera(),
+            );
+            let with = plan(&view.cloud, &view.world_from_sensor, &config);
+            let without = plan(&view.cloud, &view.world_from_sensor, &off);
+            let at = format!("yaw {yaw}°, {elevation}° above: {}", with.reason);
+            let Outcome::Grasp { grasp, .. } = &with.outcome else {
+                assert_eq!(with.outcome.name(), without.outcome.name(), "{at}");
+                continue;
+            };
+            if grasp.approach != "footprint" {
+                let Outcome::Grasp { grasp: before, .. } = &without.outcome else {
+                    panic!("{at}: a window's grasp only with the fallback on");
+                };
+                assert_eq!(grasp.position, before.position, "{at}");
+                continue;
+            }
+            assert_eq!(without.outcome.name(), "no_grasp", "{at}");
+            assert!(with.reason.contains("no view would help"), "{at}");
+            assert!(grasp.opening_m <= config.gripper.max_opening_m, "{at}");
+            let approach = grasp.world_from_tcp() * Vector3::z();
+            assert!(approach.z < -0.999, "{at}: approach {approach}");
+            rescued += 1;
+            held += usize::from(judge(&view.scene, grasp, &config.gripper).holds_at(0.5));
+        }
+    }
+    // 7 of 80 views, 6 of them held at μ = 0.5, when this was written.
+    assert!(rescued >= 3, "{rescued} views answered by the fallback");
+    assert!(4 * held >= 3 * rescued, "{held} of {rescued} held");
 }

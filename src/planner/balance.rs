@@ -523,6 +523,47 @@ pub fn evaluate(
     }
 }
 
+/// The footprint fallback's hand (`approach.footprint_fallback`): no
+/// window, a hand at (`x`, `y`) in the frame opened to `opening_m`, its
+/// palm `gripper.clearance_m` over the object's front and backed off over
+/// the table by the clearance and `approach.table_margin_m` (by the bare
+/// clearance where the margin's hand fails), then the hand and contact
+/// checks. Each pad must have at least two of `object`'s points under it:
+/// a hand over a flat object's edge would close on nothing. The hand, its
+/// verdict and the contact tilt [rad].
+pub fn place_bare(
+    x: f64,
+    y: f64,
+    opening_m: f64,
+    object: &[Point3<f64>],
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+) -> (HandInObject, Verdict, f64) {
+    let g = &config.gripper;
+    let front = object.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+    let at = |z: f64| HandInObject {
+        tcp: [x, y, z],
+        opening_m,
+    };
+    let deepest = front + g.clearance_m - g.finger_depth_m / 2.0;
+    let attempt = |margin_m: f64| {
+        let clearance = config.collision.table_clearance_m + margin_m;
+        let lift = table_lift(&at(deepest), obstacles, config, clearance).unwrap_or(0.0);
+        let hand = at(deepest + lift);
+        let verdict = check_hand(&hand, obstacles, config);
+        let (verdict, tilt) = contact_checks(&hand, verdict, object, obstacles, config);
+        let pads = Pads::under(&hand, object, config);
+        if verdict == Verdict::Accepted && pads.sides.iter().any(|s| s.len() < 2) {
+            return (hand, Verdict::NoBoundary, tilt);
+        }
+        (hand, verdict, tilt)
+    };
+    match attempt(config.approach.table_margin_m) {
+        (_, v, _) if v != Verdict::Accepted && config.approach.table_margin_m > 0.0 => attempt(0.0),
+        first => first,
+    }
+}
+
 /// Stage G on the contacts of a placed hand (`contact_depths`) and the
 /// tilt of the surface each pad meets (`contact_tilt`): the verdict after
 /// them, and the tilt [rad] (0 when not measured).

@@ -506,6 +506,16 @@ pub struct ApproachConfig {
     /// closed beak to tail touches the beak 2 cm above the tail. The
     /// paper's Z1 and Z2 are means over every row's boundary.
     pub contact_depths: bool,
+    /// Where no frame has an accepted window, before a next view or no
+    /// grasp: the naive planner's hand — from above at the centre of the
+    /// footprint's least-area rectangle, fully open, closing across its
+    /// short side, the palm the clearance over the top — answered when it
+    /// clears the table and the cloud, its contacts pass the contact
+    /// checks, and the seen short side leaves `tight_fit_clearance_m` a
+    /// side. A mug whose 9.3 cm body is wider than any graspable row, or
+    /// whose windows all fail δ on a round body, is held this way. The
+    /// paper asks for a next view.
+    pub footprint_fallback: bool,
 }
 
 impl Default for ApproachConfig {
@@ -541,6 +551,7 @@ impl Default for ApproachConfig {
             max_contact_tilt_rad: 0.6,
             contact_tilt_weight: 0.0,
             contact_depths: true,
+            footprint_fallback: true,
         }
     }
 }
@@ -580,6 +591,7 @@ impl ApproachConfig {
             max_contact_tilt_rad: 0.6,
             contact_tilt_weight: 0.0,
             contact_depths: false,
+            footprint_fallback: false,
         }
     }
 }

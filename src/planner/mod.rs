@@ -206,7 +206,8 @@ fn plan_inner(
                 .map(|o| o.iter().map(|p| world_from_cloud * p).collect()),
         )
         .collect();
-    let mut first: Option<TargetSearch> = None;
+    // The objects without an accepted window, in preference order.
+    let mut unranked: Vec<TargetSearch> = Vec::new();
     for (rank, target) in targets.iter().enumerate() {
         let t = Instant::now();
         let Some(s) = search_target(
@@ -225,13 +226,13 @@ fn plan_inner(
         };
         d.objects_tried = rank + 1;
         if s.ranked.is_empty() {
-            first.get_or_insert(s);
+            unranked.push(s);
             continue;
         }
         let result = grasp_answer(&s, targets.len(), config, &mut d, trace.as_deref_mut());
         return answer(result.0, result.1, Some(s.info.clone()), d);
     }
-    let Some(s) = first else {
+    let Some(s) = unranked.first() else {
         return answer(
             Outcome::NoGrasp,
             "object frame undefined: too few points or the sensor sits at the object's centroid"
@@ -240,7 +241,18 @@ fn plan_inner(
             d,
         );
     };
-    let (outcome, reason) = no_grasp_answer(&s, &view_pose, targets.len(), config, &mut d);
+    let (outcome, reason) = no_grasp_answer(s, &view_pose, targets.len(), config, &mut d);
+    // Where no view can help, the first object the footprint fallback holds.
+    if matches!(outcome, Outcome::NoGrasp) {
+        if let Some(s) = unranked.iter().find(|s| s.fallback.is_some()) {
+            let (outcome, fallback) = fallback_answer(s, targets.len(), config, &mut d);
+            if let (Some(tr), Some(fb)) = (trace, &s.fallback) {
+                s.fill_trace(fb.frame, tr);
+            }
+            let reason = format!("{fallback}; no window and no view would help: {reason}");
+            return answer(outcome, reason, Some(s.info.clone()), d);
+        }
+    }
     if let Some(tr) = trace {
         s.fill_trace(0, tr);
     }
@@ -286,6 +298,20 @@ struct TargetSearch {
     info: ObjectInfo,
     /// Where the object was, for the reason text.
     rank: usize,
+    /// Where no frame had an accepted window: the footprint fallback's
+    /// hand when it passed its checks (`approach.footprint_fallback`).
+    fallback: Option<Fallback>,
+}
+
+/// The footprint fallback's hand ([`balance::place_bare`]) in one of the
+/// frames searched.
+struct Fallback {
+    /// Index into `TargetSearch::frames`.
+    frame: usize,
+    hand: balance::HandInObject,
+    /// The seen short side [m].
+    width_m: f64,
+    contact_tilt_rad: f64,
 }
 
 impl TargetSearch {
@@ -426,11 +452,65 @@ fn search_target(
     }
     ranked.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
     ranked.truncate(wanted);
+    let fallback = if ranked.is_empty() && config.approach.footprint_fallback {
+        footprint_fallback(&frames, &near, table, config)
+    } else {
+        None
+    };
     Some(TargetSearch {
         frames,
         ranked,
         info,
         rank,
+        fallback,
+    })
+}
+
+/// `approach.footprint_fallback`: the naive planner's hand in the
+/// `top_down_rect` frame (centred on the footprint's least-area rectangle,
+/// closing across its short side), fully open, when the seen short side
+/// leaves `approach.tight_fit_clearance_m` a side and the hand passes the
+/// hand and contact checks.
+fn footprint_fallback(
+    frames: &[FrameSearch],
+    near: &[Point3<f64>],
+    table: Option<&geom::Plane>,
+    config: &PlannerConfig,
+) -> Option<Fallback> {
+    let k = frames
+        .iter()
+        .position(|f| f.candidate.name == "top_down_rect")?;
+    let f = &frames[k];
+    if f.object.is_empty() {
+        return None;
+    }
+    let (x0, x1) = f
+        .object
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.x), hi.max(p.x))
+        });
+    let width_m = x1 - x0;
+    let g = &config.gripper;
+    if width_m > g.max_opening_m - 2.0 * config.approach.tight_fit_clearance_m {
+        return None;
+    }
+    let object_from_world = f.candidate.frame.world_from_object.inverse();
+    let points: Vec<Point3<f64>> = near.iter().map(|p| object_from_world * p).collect();
+    let obstacles = Obstacles {
+        shadow: None,
+        closing_along_view: 0.0,
+        world_from_object: &f.candidate.frame.world_from_object,
+        table,
+        points: &points,
+    };
+    let (hand, verdict, contact_tilt_rad) =
+        balance::place_bare(0.0, 0.0, g.max_opening_m, &f.object, &obstacles, config);
+    (verdict == Verdict::Accepted).then_some(Fallback {
+        frame: k,
+        hand,
+        width_m,
+        contact_tilt_rad,
     })
 }
 
@@ -558,18 +638,7 @@ fn grasp_answer(
     let grasp = grasps[0].clone();
     let accepted_frames = s.frames.iter().filter(|f| f.counts.accepted > 0).count();
     let others = frame_failures(s);
-    let object = if objects > 1 {
-        format!(
-            "object {} of {} candidates (centroid {:.3}, {:.3}, {:.3} m); ",
-            s.rank + 1,
-            objects,
-            s.info.centroid_m[0],
-            s.info.centroid_m[1],
-            s.info.centroid_m[2]
-        )
-    } else {
-        String::new()
-    };
+    let object = object_note(s, objects);
     let reason = format!(
         "{object}grasp from the {} frame across its X at y = {:+.3} m: δ = {:.4} rad, |Z1 − Z2| = {:.4} m, \
          opening {:.3} m; {} of {} frames had an accepted window{}",
@@ -596,6 +665,21 @@ fn grasp_answer(
             alternatives: grasps[1..].to_vec(),
         },
         reason,
+    )
+}
+
+/// Which of `objects` candidates `s` is, for a reason (empty with one).
+fn object_note(s: &TargetSearch, objects: usize) -> String {
+    if objects < 2 {
+        return String::new();
+    }
+    format!(
+        "object {} of {} candidates (centroid {:.3}, {:.3}, {:.3} m); ",
+        s.rank + 1,
+        objects,
+        s.info.centroid_m[0],
+        s.info.centroid_m[1],
+        s.info.centroid_m[2]
     )
 }
 
@@ -813,35 +897,83 @@ fn to_grasp(
     score: f64,
     config: &PlannerConfig,
 ) -> Grasp {
-    let frame = &candidate.frame;
     let hand = e.hand.expect("accepted windows have a hand");
     let xoz = e.xoz.expect("accepted windows have XOZ figures");
+    let step = config.search.row_step_m;
+    Grasp {
+        object_width_m: e.window.width_max_m,
+        delta_rad: e.window.delta_rad,
+        z_diff_m: xoz.z_diff_m,
+        score,
+        approach: candidate.name.clone(),
+        window_y_m: [
+            e.window.y_center_m - (e.window.rows.len() - 1) as f64 * step / 2.0,
+            e.window.y_center_m + (e.window.rows.len() - 1) as f64 * step / 2.0,
+        ],
+        ..hand_grasp(&candidate.frame, &hand, config)
+    }
+}
+
+/// A hand placed in `frame` as a grasp in the world, with no window
+/// measures (δ, |Z1 − Z2|, score 0; the window the pads' width).
+fn hand_grasp(frame: &ObjectFrame, hand: &balance::HandInObject, config: &PlannerConfig) -> Grasp {
     let tcp = frame.world_from_object * Point3::from(hand.tcp);
     let rotation = frame.world_from_object.rotation * hand_in_object();
     let approach = rotation * Vector3::z();
     let pre = tcp - approach * config.gripper.pregrasp_distance_m;
     let q = rotation.quaternion();
     let orientation = [q.i, q.j, q.k, q.w];
-    let step = config.search.row_step_m;
+    let half = config.gripper.hand_width_m / 2.0;
     Grasp {
         position: [tcp.x, tcp.y, tcp.z],
         orientation,
         opening_m: hand.opening_m,
-        object_width_m: e.window.width_max_m,
-        delta_rad: e.window.delta_rad,
-        z_diff_m: xoz.z_diff_m,
-        score,
+        object_width_m: 0.0,
+        delta_rad: 0.0,
+        z_diff_m: 0.0,
+        score: 0.0,
         pre_grasp: Pose {
             position: [pre.x, pre.y, pre.z],
             orientation,
         },
-        approach: candidate.name.clone(),
-        window_y_m: [
-            e.window.y_center_m - (e.window.rows.len() - 1) as f64 * step / 2.0,
-            e.window.y_center_m + (e.window.rows.len() - 1) as f64 * step / 2.0,
-        ],
+        approach: String::new(),
+        window_y_m: [hand.tcp[1] - half, hand.tcp[1] + half],
     }
 }
+
+/// The footprint fallback of `s` as the answer (`approach.footprint_fallback`).
+fn fallback_answer(
+    s: &TargetSearch,
+    objects: usize,
+    config: &PlannerConfig,
+    d: &mut Diagnostics,
+) -> (Outcome, String) {
+    let fb = s.fallback.as_ref().expect("called with a fallback");
+    let f = &s.frames[fb.frame];
+    fill_window_counts(d, f);
+    let grasp = Grasp {
+        object_width_m: fb.width_m,
+        approach: FOOTPRINT.into(),
+        ..hand_grasp(&f.candidate.frame, &fb.hand, config)
+    };
+    let object = object_note(s, objects);
+    let reason = format!(
+        "{object}the footprint fallback: from above at the centre of the footprint's rectangle, \
+         closing across its {:.3} m short side, opening {:.3} m, clear of the table and the cloud, \
+         contact tilt {:.2} rad",
+        fb.width_m, grasp.opening_m, fb.contact_tilt_rad
+    );
+    (
+        Outcome::Grasp {
+            grasp,
+            alternatives: Vec::new(),
+        },
+        reason,
+    )
+}
+
+/// The approach name of a footprint fallback's grasp.
+pub const FOOTPRINT: &str = "footprint";
 
 /// Why the view gave no grasp, in words.
 fn trigger_reason(

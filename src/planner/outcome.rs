@@ -69,7 +69,10 @@ pub struct Grasp {
     /// The same orientation, `pregrasp_distance_m` back along the approach axis.
     pub pre_grasp: Pose,
     /// The approach frame the window was found in (`view` is the paper's;
-    /// `top_down`, `tilted_N`, `side_±N`, each maybe `_turned`).
+    /// `top_down`, `tilted_N`, `side_±N`, each maybe `_turned`), or
+    /// `footprint`: the fallback from above at the footprint's centre
+    /// (`approach.footprint_fallback`), which has no window, so its δ,
+    /// |Z1 − Z2| and score are 0 and its window is the pads' width.
     pub approach: String,
     /// The window along Y of its approach frame [m].
     pub window_y_m: [f64; 2],

@@ -655,8 +655,10 @@ pub fn run(
                         if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
                             dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                             eprintln!(
-                                "{family} #{k} {label}: el {:.0}° d {distance:.2}, view {view}: {}: {}",
+                                "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {}: {}",
+                                yaw.to_degrees(),
                                 elevation.to_degrees(),
+                                azimuth.to_degrees(),
                                 other.name(),
                                 plan.reason
                             );
