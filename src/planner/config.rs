@@ -44,6 +44,7 @@ impl PlannerConfig {
         c.search.xoz_common_band = false;
         c.search.contact_rows = false;
         c.target.candidates = 1;
+        c.next_view.min_height_m = 0.0;
         c
     }
 }
@@ -313,6 +314,12 @@ pub struct NextViewConfig {
     pub distance_m: f64,
     /// RANSAC inlier distance for the object's main plane [m].
     pub plane_threshold_m: f64,
+    /// A next view whose sensor would sit less than this over the table
+    /// cannot be taken: a wrist camera there has the arm in the table. The
+    /// rule's two views are tried in order; where both are lower, no view
+    /// helps and the answer is `no_grasp` (then `approach.footprint_fallback`
+    /// may hold). 0 turns it off (the paper) [m].
+    pub min_height_m: f64,
 }
 
 impl Default for NextViewConfig {
@@ -320,6 +327,7 @@ impl Default for NextViewConfig {
         Self {
             distance_m: 0.7,
             plane_threshold_m: 0.006,
+            min_height_m: 0.1,
         }
     }
 }
@@ -806,6 +814,7 @@ impl PlannerConfig {
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;
+        non_negative("next_view.min_height_m", n.min_height_m, 10.0)?;
         if !(s.min_range_m..=s.max_range_m).contains(&n.distance_m) {
             return Err(out_of_range(
                 "next_view.distance_m",

@@ -241,7 +241,8 @@ fn plan_inner(
             d,
         );
     };
-    let (outcome, reason) = no_grasp_answer(s, &view_pose, targets.len(), config, &mut d);
+    let (outcome, reason) =
+        no_grasp_answer(s, &view_pose, table.as_ref(), targets.len(), config, &mut d);
     // Where no view can help, the first object the footprint fallback holds.
     if matches!(outcome, Outcome::NoGrasp) {
         if let Some(s) = unranked.iter().find(|s| s.fallback.is_some()) {
@@ -738,6 +739,7 @@ fn fill_window_counts(d: &mut Diagnostics, f: &FrameSearch) {
 fn no_grasp_answer(
     s: &TargetSearch,
     view_pose: &Isometry3<f64>,
+    table: Option<&geom::Plane>,
     objects: usize,
     config: &PlannerConfig,
     d: &mut Diagnostics,
@@ -816,14 +818,33 @@ fn no_grasp_answer(
         .or_else(|| next_view::next_view(&f.object, frame, view_pose, config));
     d.next_view_ms = ms(t);
     match nv {
-        Some(nv) => {
+        Some(mut nv) => {
             let why = trigger_reason(trigger, contour, zone, &f.evaluated, config);
             let others = if s.frames.len() > 1 {
                 format!("; no other frame helps either ({})", frame_failures(s))
             } else {
                 String::new()
             };
-            let reason = format!("{why}{others}{objects_note}; {}", rule_reason(&nv, config));
+            let swapped = match reachable_first(&mut nv, table, config.next_view.min_height_m) {
+                Ok(None) => String::new(),
+                Ok(Some(h)) => format!(
+                    "; that view lies {h:.3} m over the table, under next_view.min_height_m = \
+                     {:.3} m: its alternative from the plane's other side (β − π) comes first",
+                    config.next_view.min_height_m
+                ),
+                Err((h, h_alt)) => {
+                    let reason = format!(
+                        "{why}{others}{objects_note}; the next views lie {h:.3} / {h_alt:.3} m over the \
+                         table, under next_view.min_height_m = {:.3} m, so no view can help",
+                        config.next_view.min_height_m
+                    );
+                    return (Outcome::NoGrasp, reason);
+                }
+            };
+            let reason = format!(
+                "{why}{others}{objects_note}; {}{swapped}",
+                rule_reason(&nv, config)
+            );
             let next_view = NextView::new(&nv, trigger);
             (Outcome::NextView { next_view }, reason)
         }
@@ -832,6 +853,30 @@ fn no_grasp_answer(
             "no grasp and no main plane to choose a next view from".into(),
         ),
     }
+}
+
+/// `next_view.min_height_m` (`least`, 0 = off) on the rule's two views:
+/// `Ok(None)` when the first is high enough over `table` (or there is no
+/// table), `Ok(Some(h))` when only the alternative is, which is then put
+/// first (`h` the first's height), `Err` with both heights when neither is.
+fn reachable_first(
+    nv: &mut next_view::NextViewPlan,
+    table: Option<&geom::Plane>,
+    least: f64,
+) -> Result<Option<f64>, (f64, f64)> {
+    let Some(table) = table.filter(|_| least > 0.0) else {
+        return Ok(None);
+    };
+    let height = |p: &Isometry3<f64>| table.distance(&Point3::from(p.translation.vector));
+    let (h, h_alt) = (height(&nv.world_from_sensor), height(&nv.alternative));
+    if h >= least {
+        return Ok(None);
+    }
+    if h_alt < least {
+        return Err((h, h_alt));
+    }
+    std::mem::swap(&mut nv.world_from_sensor, &mut nv.alternative);
+    Ok(Some(h))
 }
 
 fn fill_counts(d: &mut Diagnostics, c: &isolate::IsolateCounts) {
@@ -1072,4 +1117,66 @@ fn summarize_rejections(evaluated: &[Evaluated]) -> String {
         }
     }
     format!("{table} into the table, {cloud} through other points, {short} with fingers too short, {none} without boundary points")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, Unit};
+
+    fn at_height(z: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::new(0.3, 0.0, z), UnitQuaternion::identity())
+    }
+
+    fn views(first: f64, alternative: f64) -> next_view::NextViewPlan {
+        next_view::NextViewPlan {
+            world_from_sensor: at_height(first),
+            alternative: at_height(alternative),
+            rule: next_view::Rule::Perpendicular,
+            alpha_rad: 0.3,
+            beta_rad: 1.2,
+            main_plane_width_m: 0.03,
+            main_plane_points: 50,
+            distance_m: 0.7,
+        }
+    }
+
+    #[test]
+    fn a_next_view_under_the_least_height_gives_way_to_its_alternative_or_to_no_view() {
+        // The table 2 cm above the world's origin.
+        let table = geom::Plane {
+            normal: Unit::new_normalize(Vector3::z()),
+            offset: 0.02,
+        };
+        let least = 0.1;
+        let mut high = views(0.5, -0.1);
+        assert_eq!(reachable_first(&mut high, Some(&table), least), Ok(None));
+        assert_eq!(high.world_from_sensor.translation.z, 0.5);
+
+        // 9 cm over the table: the alternative, 40 cm over it, comes first.
+        let mut low = views(0.11, 0.42);
+        let h = reachable_first(&mut low, Some(&table), least)
+            .unwrap()
+            .unwrap();
+        assert!((h - 0.09).abs() < 1e-12, "{h}");
+        assert_eq!(low.world_from_sensor.translation.z, 0.42);
+        assert_eq!(low.alternative.translation.z, 0.11);
+
+        // Both under it (one under the table itself): no view can help.
+        let mut both = views(-0.08, 0.07);
+        let Err((h, h_alt)) = reachable_first(&mut both, Some(&table), least) else {
+            panic!("both views are too low");
+        };
+        assert!((h + 0.10).abs() < 1e-12 && (h_alt - 0.05).abs() < 1e-12);
+
+        // Off (the paper), or no table to measure from: as the rule gave them.
+        assert_eq!(
+            reachable_first(&mut views(-0.08, 0.07), Some(&table), 0.0),
+            Ok(None)
+        );
+        assert_eq!(
+            reachable_first(&mut views(-0.08, 0.07), None, least),
+            Ok(None)
+        );
+    }
 }
