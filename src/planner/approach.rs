@@ -35,8 +35,24 @@ pub struct Candidate {
     /// quarter-turned variant.
     pub name: String,
     pub frame: ObjectFrame,
+    pub role: Role,
+}
+
+/// What a candidate frame is besides a frame to search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
     /// The paper's own frame (no reach band: the paper's contour).
-    pub is_view: bool,
+    View,
+    /// From above along the footprint rectangle's sides, not turned: the
+    /// frame of the footprint fallback's hand.
+    FootprintRect,
+    Searched,
+}
+
+impl Candidate {
+    pub fn is_view(&self) -> bool {
+        self.role == Role::View
+    }
 }
 
 /// The frame with approach −`z` whose Y is the principal axis of `points`
@@ -247,23 +263,28 @@ pub fn candidates(
     let centroid = Point3::from(view.world_from_object.translation.vector);
     let spread = view.spread_m;
     let mut out: Vec<Candidate> = Vec::new();
-    let mut push = |name: String, frame: ObjectFrame, is_view: bool, twin: bool| {
+    let mut push = |name: String, frame: ObjectFrame, role: Role, twin: bool| {
         let twin = (twin && config.both_axes).then(|| turned(&frame));
         out.push(Candidate {
             name: name.clone(),
             frame,
-            is_view,
+            role,
         });
         if let Some(frame) = twin {
+            let role = if role == Role::View {
+                role
+            } else {
+                Role::Searched
+            };
             out.push(Candidate {
                 name: format!("{name}_turned"),
                 frame,
-                is_view,
+                role,
             });
         }
     };
     if config.view {
-        push("view".into(), view.clone(), true, true);
+        push("view".into(), view.clone(), Role::View, true);
     }
     let up = Unit::new_normalize(*up);
     // From above, the frames are centred on the footprint's rectangle (at
@@ -291,7 +312,7 @@ pub fn candidates(
         push(
             "top_down".into(),
             frame_along(points, &above, *up, &up, spread),
-            false,
+            Role::Searched,
             true,
         );
     }
@@ -308,7 +329,7 @@ pub fn candidates(
         // faces even when the footprint is square and PCA is arbitrary.
         if let Some(Footprint { long: y, .. }) = footprint {
             let frame = with_axes(&above, y.cross(&up), y, *up, spread);
-            push("top_down_rect".into(), frame, false, true);
+            push("top_down_rect".into(), frame, Role::FootprintRect, true);
         }
     }
     let ray = if to_sensor.norm() > 1e-9 {
@@ -340,7 +361,7 @@ pub fn candidates(
             push(
                 format!("tilted_{:.0}_face{face}", el.to_degrees()),
                 level_frame(&centroid, z, &up, spread),
-                false,
+                Role::Searched,
                 false,
             );
         }
@@ -348,7 +369,7 @@ pub fn candidates(
             push(
                 format!("side_face{face}"),
                 level_frame(&centroid, *toward, &up, spread),
-                false,
+                Role::Searched,
                 false,
             );
         }
@@ -390,7 +411,7 @@ mod tests {
         // per face the sensor sees (one or two), 2 tilted and a side.
         assert!(c.len() == 9 || c.len() == 12, "{}", c.len());
         assert_eq!(c[0].name, "view");
-        assert!(c[0].is_view);
+        assert!(c[0].is_view());
         for cand in &c {
             let f = &cand.frame;
             assert!((f.x().cross(&f.y()) - f.z()).norm() < 1e-9, "{}", cand.name);

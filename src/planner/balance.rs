@@ -551,11 +551,14 @@ pub fn place_bare(
         let lift = table_lift(&at(deepest), obstacles, config, clearance).unwrap_or(0.0);
         let hand = at(deepest + lift);
         let verdict = check_hand(&hand, obstacles, config);
-        let (verdict, tilt) = contact_checks(&hand, verdict, object, obstacles, config);
-        let pads = Pads::under(&hand, object, config);
-        if verdict == Verdict::Accepted && pads.sides.iter().any(|s| s.len() < 2) {
-            return (hand, Verdict::NoBoundary, tilt);
+        if verdict != Verdict::Accepted {
+            return (hand, verdict, 0.0);
         }
+        let pads = Pads::under(&hand, object, config);
+        if pads.sides.iter().any(|s| s.len() < 2) {
+            return (hand, Verdict::NoBoundary, 0.0);
+        }
+        let (verdict, tilt) = pad_checks(&hand, verdict, &pads, obstacles, config);
         (hand, verdict, tilt)
     };
     match attempt(config.approach.table_margin_m) {
@@ -580,8 +583,21 @@ fn contact_checks(
     }
     // The points under each pad, once for both contact checks.
     let pads = Pads::under(hand, object, config);
+    pad_checks(hand, verdict, &pads, obstacles, config)
+}
+
+/// [`contact_checks`] on an accepted hand, with the points under each pad
+/// found already.
+fn pad_checks(
+    hand: &HandInObject,
+    verdict: Verdict,
+    pads: &Pads,
+    obstacles: &Obstacles<'_>,
+    config: &PlannerConfig,
+) -> (Verdict, f64) {
+    let a = &config.approach;
     if a.contact_depths {
-        if let Some(gap) = contact_depth_gap(&pads) {
+        if let Some(gap) = contact_depth_gap(pads) {
             if gap > config.search.z_diff_max_m {
                 return (Verdict::XozFailed { z_diff_m: gap }, 0.0);
             }
@@ -591,7 +607,7 @@ fn contact_checks(
         return (verdict, 0.0);
     }
     let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
-    let tilt_rad = contact_tilt(hand, &pads, table, config).unwrap_or(0.0);
+    let tilt_rad = contact_tilt(hand, pads, table, config).unwrap_or(0.0);
     if tilt_rad > a.max_contact_tilt_rad {
         return (Verdict::ContactSlanted { tilt_rad }, tilt_rad);
     }

@@ -245,9 +245,14 @@ fn plan_inner(
         no_grasp_answer(s, &view_pose, table.as_ref(), targets.len(), config, &mut d);
     // Where no view can help, the first object the footprint fallback holds.
     if matches!(outcome, Outcome::NoGrasp) {
-        if let Some(s) = unranked.iter().find(|s| s.fallback.is_some()) {
-            let (outcome, fallback) = fallback_answer(s, targets.len(), config, &mut d);
-            if let (Some(tr), Some(fb)) = (trace, &s.fallback) {
+        let held = config.approach.footprint_fallback.then(|| {
+            unranked.iter().find_map(|s| {
+                footprint_fallback(&s.frames, &s.near, table.as_ref(), config).map(|fb| (s, fb))
+            })
+        });
+        if let Some((s, fb)) = held.flatten() {
+            let (outcome, fallback) = fallback_answer(s, &fb, targets.len(), config, &mut d);
+            if let Some(tr) = trace {
                 s.fill_trace(fb.frame, tr);
             }
             let reason = format!("{fallback}; no window and no view would help: {reason}");
@@ -299,9 +304,10 @@ struct TargetSearch {
     info: ObjectInfo,
     /// Where the object was, for the reason text.
     rank: usize,
-    /// Where no frame had an accepted window: the footprint fallback's
-    /// hand when it passed its checks (`approach.footprint_fallback`).
-    fallback: Option<Fallback>,
+    /// The scene points within the hand's reach of the object, in the
+    /// world (for the footprint fallback, which runs only where no object
+    /// has a window and no view would help).
+    near: Vec<Point3<f64>>,
 }
 
 /// The footprint fallback's hand ([`balance::place_bare`]) in one of the
@@ -453,17 +459,12 @@ fn search_target(
     }
     ranked.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
     ranked.truncate(wanted);
-    let fallback = if ranked.is_empty() && config.approach.footprint_fallback {
-        footprint_fallback(&frames, &near, table, config)
-    } else {
-        None
-    };
     Some(TargetSearch {
         frames,
         ranked,
         info,
         rank,
-        fallback,
+        near,
     })
 }
 
@@ -480,7 +481,7 @@ fn footprint_fallback(
 ) -> Option<Fallback> {
     let k = frames
         .iter()
-        .position(|f| f.candidate.name == "top_down_rect")?;
+        .position(|f| f.candidate.role == approach::Role::FootprintRect)?;
     let f = &frames[k];
     if f.object.is_empty() {
         return None;
@@ -531,7 +532,7 @@ fn search_frame(
     let object_from_world = frame.world_from_object.inverse();
     let mut object: Vec<Point3<f64>> = target.iter().map(|p| object_from_world * p).collect();
     let g = &config.gripper;
-    if config.approach.reach_band && !candidate.is_view {
+    if config.approach.reach_band && !candidate.is_view() {
         // Only what the pads can reach decides the contour.
         let front = object.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
         let deepest = front + g.clearance_m - g.finger_depth_m;
@@ -989,11 +990,11 @@ fn hand_grasp(frame: &ObjectFrame, hand: &balance::HandInObject, config: &Planne
 /// The footprint fallback of `s` as the answer (`approach.footprint_fallback`).
 fn fallback_answer(
     s: &TargetSearch,
+    fb: &Fallback,
     objects: usize,
     config: &PlannerConfig,
     d: &mut Diagnostics,
 ) -> (Outcome, String) {
-    let fb = s.fallback.as_ref().expect("called with a fallback");
     let f = &s.frames[fb.frame];
     fill_window_counts(d, f);
     let grasp = Grasp {
