@@ -33,6 +33,7 @@ impl PlannerConfig {
         c.isolate.min_cluster_points = 80;
         c.isolate.min_object_extent_m = 0.02;
         c.isolate.min_object_height_m = 0.0;
+        c.isolate.min_object_rise_m = 0.0;
         c.isolate.hidden_support = false;
         c.isolate.merge_overhangs = false;
         c.sensor.min_range_m = 0.5;
@@ -159,6 +160,12 @@ pub struct IsolateConfig {
     /// Least height of a cluster's highest point above the table [m]: a
     /// bump of table noise is not an object.
     pub min_object_height_m: f64,
+    /// Least rise of a cluster's highest point over the table margin at its
+    /// range [m]. Far from the sensor the table's own noise reaches past
+    /// the margin, which stops at `ransac_threshold_m`: on the OSD scene
+    /// learn17, 26 table points 1.0–1.25 cm over the plane at 1.3 m were
+    /// taken for a 1 × 5 cm object, and grasped. 0 in the paper.
+    pub min_object_rise_m: f64,
     /// A cluster higher above the table than `support_gap_m` still stands on
     /// it when the table under it is hidden from the sensor by the cluster
     /// itself: seen from nearly straight above, a can shows its lid and
@@ -194,6 +201,7 @@ impl Default for IsolateConfig {
             support_gap_m: 0.03,
             table_margin_m: None,
             min_object_height_m: 0.008,
+            min_object_rise_m: 0.004,
             hidden_support: true,
             merge_overhangs: true,
         }
@@ -728,6 +736,7 @@ impl PlannerConfig {
             positive("isolate.table_margin_m", m, 0.2)?;
         }
         non_negative("isolate.min_object_height_m", i.min_object_height_m, 10.0)?;
+        non_negative("isolate.min_object_rise_m", i.min_object_rise_m, 1.0)?;
         if i.cluster_tolerance_m < i.voxel_size_m {
             return Err(out_of_range(
                 "isolate.cluster_tolerance_m",

@@ -318,9 +318,17 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
                             (lo.min(d), hi.max(d))
                         });
+                    // How far its highest point clears the margin where it is.
+                    let rise = c
+                        .iter()
+                        .map(|&i| {
+                            let p = &voxels[i].0;
+                            plane.distance(p) - margin.at((p - origin).norm())
+                        })
+                        .fold(f64::NEG_INFINITY, f64::max);
                     let standing = lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
                         || (cfg.hidden_support && foot_hidden(c, &voxels, &plane, &origin, cfg));
-                    standing && highest >= cfg.min_object_height_m
+                    standing && highest >= cfg.min_object_height_m && rise >= cfg.min_object_rise_m
                 })
                 .collect();
             let ordered = select(&candidates, &voxels, &origin, &axis, config);
