@@ -208,11 +208,18 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
     // cloud is never copied) and the bounding box of all finite points.
     let (lo2, hi2) = (lo * lo, hi * hi);
     let o = [origin.x as f32, origin.y as f32, origin.z as f32];
-    let mut valid: Vec<u32> = Vec::with_capacity(cloud.points.len());
+    // Branch-free over the points (a VGA cloud's NaNs come in runs, its
+    // in-range points interleaved with them): every index is written and
+    // the length moves on only for a point that counts.
+    let mut valid: Vec<u32> = vec![0; cloud.points.len()];
+    let mut n = 0;
     let mut bb_lo = [f32::INFINITY; 3];
     let mut bb_hi = [f32::NEG_INFINITY; 3];
+    let m = MAX_COORD_M as f32;
     for (i, p) in cloud.points.iter().enumerate() {
-        if !is_finite(p) || p.iter().any(|c| c.abs() > MAX_COORD_M as f32) {
+        // False for NaN and ±∞ as for a coordinate out of bounds.
+        let bounded = p[0].abs() <= m && p[1].abs() <= m && p[2].abs() <= m;
+        if !bounded {
             continue;
         }
         for k in 0..3 {
@@ -220,10 +227,10 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
             bb_hi[k] = bb_hi[k].max(p[k]);
         }
         let r2 = ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2) + (p[2] - o[2]).powi(2)) as f64;
-        if (lo2..=hi2).contains(&r2) {
-            valid.push(i as u32);
-        }
+        valid[n] = i as u32;
+        n += usize::from(lo2 <= r2 && r2 <= hi2);
     }
+    valid.truncate(n);
     // A cloud that surrounds its own sensor origin cannot be a view from it: it
     // is an object stored in its own frame (krylon.pcd), so take it as segmented.
     let surrounds = (0..3).all(|k| bb_lo[k] <= o[k] && o[k] <= bb_hi[k]);
