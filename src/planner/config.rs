@@ -161,10 +161,12 @@ pub struct IsolateConfig {
     /// bump of table noise is not an object.
     pub min_object_height_m: f64,
     /// Least rise of a cluster's highest point over the table margin at its
-    /// range [m]. Far from the sensor the table's own noise reaches past
-    /// the margin, which stops at `ransac_threshold_m`: on the OSD scene
-    /// learn17, 26 table points 1.0–1.25 cm over the plane at 1.3 m were
-    /// taken for a 1 × 5 cm object, and grasped. 0 in the paper.
+    /// range [m]. The margin is 3σ of the table's own points, and of a far
+    /// table's many points a few lie past it: on the OSD scene learn17, 34
+    /// voxels of table 1.3 m away, 0.7–1.0 cm over the plane and at most
+    /// 2.8 mm past the margin there, were taken for a 1 × 5 cm object and
+    /// grasped. The benchmark's 1 cm flat objects clear the margin by 5.4 mm
+    /// or more. 0 in the paper.
     pub min_object_rise_m: f64,
     /// A cluster higher above the table than `support_gap_m` still stands on
     /// it when the table under it is hidden from the sensor by the cluster
