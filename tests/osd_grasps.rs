@@ -1,15 +1,17 @@
 //! Every grasp the planner answers on the 44 labelled OSD tabletop scenes
 //! (real Kinect clouds: `osd-learn/` and learn0, learn33 in `clouds/`),
 //! checked against the scenes' own per-point labels (0 = NaN, 1–9 = table,
-//! 20+ = one object each), which the planner never reads:
+//! 20+ = objects, one decade each: [`object_of`]), which the planner never
+//! reads:
 //!
 //! - between the pads there is one object: at least [`MIN_GRIPPED`] seen
-//!   points, [`ONE_OBJECT`] of them of one label — not two boxes side by
-//!   side or stacked, not a box and the table;
+//!   object points, and [`ONE_OBJECT`] of all the points there (table
+//!   points counted) of one object — not two boxes side by side or stacked,
+//!   not a box and the table, not the table alone;
 //! - the fingers and the palm, swept from the pre-grasp pose to the grasp,
-//!   meet no labelled point, of that object or of any other (a finger
-//!   landing on the object, or on its neighbour, before closing);
-//! - no table point lies between the pads.
+//!   meet at most [`SWEPT_NOISE`] labelled points, of that object, of any
+//!   other or of the table (a finger landing on the object, or on its
+//!   neighbour, before closing).
 //!
 //! And the planner grasps at least [`MIN_GRASPED`] of the 44: the figure in
 //! docs/real-data.md ("The labelled OSD scenes"), with a margin.
