@@ -165,8 +165,9 @@ pub struct IsolateConfig {
     /// table's many points a few lie past it: on the OSD scene learn17, 34
     /// voxels of table 1.3 m away, 0.7–1.0 cm over the plane and at most
     /// 2.8 mm past the margin there, were taken for a 1 × 5 cm object and
-    /// grasped. The benchmark's 1 cm flat objects clear the margin by 5.4 mm
-    /// or more. 0 in the paper.
+    /// grasped. A real 1 cm-tall L brick seen from 27° above at 0.79 m
+    /// (sim-bench bricks, seed 1) clears it by 3–4 mm: the limit sits
+    /// between the two. 0 in the paper.
     pub min_object_rise_m: f64,
     /// A cluster higher above the table than `support_gap_m` still stands on
     /// it when the table under it is hidden from the sensor by the cluster
@@ -203,7 +204,7 @@ impl Default for IsolateConfig {
             support_gap_m: 0.03,
             table_margin_m: None,
             min_object_height_m: 0.008,
-            min_object_rise_m: 0.004,
+            min_object_rise_m: 0.003,
             hidden_support: true,
             merge_overhangs: true,
         }
