@@ -319,23 +319,28 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
                 .filter(|c| is_object_sized(c, &voxels, cfg))
                 .filter(|c| within_reach(c, &voxels, &origin, cfg))
                 .filter(|c| {
-                    let (lowest, highest) = c
-                        .iter()
-                        .map(|&i| plane.distance(&voxels[i].0))
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
-                            (lo.min(d), hi.max(d))
-                        });
-                    // How far its highest point clears the margin where it is.
-                    let rise = c
-                        .iter()
-                        .map(|&i| {
+                    // Lowest and highest over the plane, and how far the
+                    // highest clears the margin where it is, in one pass; the
+                    // rise is only read when its limit is on.
+                    let check_rise = cfg.min_object_rise_m > 0.0;
+                    let (lowest, highest, rise) = c.iter().fold(
+                        (f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
+                        |(lo, hi, rise), &i| {
                             let p = &voxels[i].0;
-                            plane.distance(p) - margin.at((p - origin).norm())
-                        })
-                        .fold(f64::NEG_INFINITY, f64::max);
+                            let d = plane.distance(p);
+                            let r = if check_rise {
+                                rise.max(d - margin.at((p - origin).norm()))
+                            } else {
+                                rise
+                            };
+                            (lo.min(d), hi.max(d), r)
+                        },
+                    );
                     let standing = lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
                         || (cfg.hidden_support && foot_hidden(c, &voxels, &plane, &origin, cfg));
-                    standing && highest >= cfg.min_object_height_m && rise >= cfg.min_object_rise_m
+                    standing
+                        && highest >= cfg.min_object_height_m
+                        && (!check_rise || rise >= cfg.min_object_rise_m)
                 })
                 .collect();
             let ordered = select(&candidates, &voxels, &origin, &axis, config);

@@ -874,6 +874,43 @@ mod tests {
         }
     }
 
+    /// Bricks of seed 1 held within two views, episodes 0..=68, exact arm.
+    fn bricks_held(config: &PlannerConfig) -> usize {
+        run(
+            &["bricks".to_string()],
+            69,
+            1,
+            config,
+            Sensor::Kinect,
+            ExecutionError::default(),
+        )
+        .unwrap()[0]
+            .held_2
+    }
+
+    #[test]
+    fn the_object_rise_limit_keeps_a_one_centimetre_brick_seen_from_low() {
+        // Episode 68 is an L brick 1 cm tall seen from 27° at 0.79 m: its top
+        // clears the table margin by 3–4 mm. The default limit keeps it (and
+        // costs no brick before it); a 4 mm limit loses it as no_object.
+        let off = {
+            let mut c = PlannerConfig::default();
+            c.isolate.min_object_rise_m = 0.0;
+            bricks_held(&c)
+        };
+        let strict = {
+            let mut c = PlannerConfig::default();
+            c.isolate.min_object_rise_m = 0.004;
+            bricks_held(&c)
+        };
+        let default = bricks_held(&PlannerConfig::default());
+        assert_eq!(default, off, "the default limit lost a brick");
+        assert!(
+            strict < default,
+            "{strict} held at 4 mm, {default} at the default"
+        );
+    }
+
     #[test]
     fn ranking_by_free_room_keeps_more_mugs_under_arm_error() {
         // A mug's handle stands a finger's thickness beside many grips
