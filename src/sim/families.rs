@@ -600,7 +600,10 @@ pub fn run(
                 plan_ms += plan.diagnostics.total_ms;
                 views += 1;
                 match &plan.outcome {
-                    Outcome::Grasp { grasp, .. } => {
+                    Outcome::Grasp {
+                        grasp,
+                        alternatives,
+                    } => {
                         row.grasped += 1;
                         let j = judge(
                             &scene,
@@ -631,6 +634,27 @@ pub fn run(
                                     plan.object.as_ref().map(|o| o.extent_m),
                                     plan.reason
                                 );
+                                // What the ranking passed over: each alternative judged.
+                                for (i, alt) in alternatives.iter().enumerate() {
+                                    let ja = judge(
+                                        &scene,
+                                        &error.apply(alt, &mut arm.clone()),
+                                        &config.gripper,
+                                    );
+                                    eprintln!(
+                                        "  alternative {} {} (score {:.3}, δ {:.3}): {} (min μ {:.2})",
+                                        i + 1,
+                                        alt.approach,
+                                        alt.score,
+                                        alt.delta_rad,
+                                        if ja.holds_at(0.5) {
+                                            "holds"
+                                        } else {
+                                            ja.failure.map_or("needs μ > 0.5", failure_name)
+                                        },
+                                        ja.min_mu
+                                    );
+                                }
                             }
                             count(
                                 &mut row.failures,
