@@ -176,6 +176,11 @@ enum Command {
         /// Planner configuration (TOML) for `--families`.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// For `--families`, instead of `--seed`: several seeds, as a list and
+        /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
+        /// table of graspd / the baseline per family and seed and the sums.
+        #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
+        seeds: Option<Seeds>,
         #[arg(long)]
         json: bool,
     },
@@ -352,17 +357,21 @@ pub fn main() -> ExitCode {
             sensor,
             execution_error,
             config,
+            seeds,
             json,
         } => match (families, config) {
             (Some(families), config) => run_families(
                 families,
                 poses,
-                seed,
+                seeds.map_or(vec![seed], |s| s.0),
                 sensor,
                 execution_error,
                 config.as_deref(),
                 json,
             ),
+            (None, _) if seeds.is_some() => {
+                Err("--seeds: applies with --families; the arm benchmark takes one --seed".into())
+            }
             (None, Some(_)) => Err(
                 "--config: applies with --families; the arm benchmark plans with the UR5 profile's own configuration"
                     .into(),
@@ -426,10 +435,47 @@ fn parse_execution_error(s: &str) -> Result<crate::sim::judge::ExecutionError, S
     }
 }
 
+/// `--seeds`: distinct seeds, each the run of one `--seed`.
+#[derive(Debug, Clone)]
+struct Seeds(Vec<u64>);
+
+/// Most seeds one `--seeds` runs (each a full benchmark).
+const MAX_SEEDS: usize = 100;
+
+/// `--seeds 41-45` or `1,2,7-9`: whole numbers and inclusive ranges,
+/// distinct, at most [`MAX_SEEDS`] in all.
+fn parse_seeds(s: &str) -> Result<Seeds, String> {
+    let mut seeds: Vec<u64> = Vec::new();
+    for part in s.split(',').map(str::trim) {
+        let number = |t: &str| {
+            t.trim().parse::<u64>().map_err(|_| {
+                format!("{part:?} is not a seed (a whole number) or a range of them (A-B)")
+            })
+        };
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (number(a)?, number(b)?),
+            None => (number(part)?, number(part)?),
+        };
+        if lo > hi {
+            return Err(format!("{part:?} runs backwards (write {hi}-{lo})"));
+        }
+        if hi - lo >= MAX_SEEDS as u64 || seeds.len() + (hi - lo) as usize >= MAX_SEEDS {
+            return Err(format!("more than {MAX_SEEDS} seeds"));
+        }
+        for seed in lo..=hi {
+            if seeds.contains(&seed) {
+                return Err(format!("seed {seed} is listed twice"));
+            }
+            seeds.push(seed);
+        }
+    }
+    Ok(Seeds(seeds))
+}
+
 fn run_families(
     families: Vec<String>,
     episodes: usize,
-    seed: u64,
+    seeds: Vec<u64>,
     sensor: SensorArg,
     error: crate::sim::judge::ExecutionError,
     config: Option<&Path>,
@@ -448,15 +494,36 @@ fn run_families(
     } else {
         families
     };
-    let rows = crate::sim::families::run(&families, episodes, seed, &config, sensor, error)?;
+    let runs = seeds
+        .iter()
+        .map(|&seed| crate::sim::families::run(&families, episodes, seed, &config, sensor, error))
+        .collect::<Result<Vec<_>, _>>()?;
+    if let [rows] = &runs[..] {
+        return print_families(rows, json);
+    }
+    let sum = crate::sim::families::merge(&runs);
+    if json {
+        let out = serde_json::json!({ "seeds": seeds, "runs": runs, "sum": sum });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    print!("{}", crate::sim::families::seeds_table(&seeds, &runs));
+    println!("\nSummed over the seeds:\n");
+    print_families(&sum, false)
+}
+
+fn print_families(rows: &[crate::sim::families::FamilyRow], json: bool) -> Result<(), String> {
     if json {
         println!(
             "{}",
             serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
         );
     } else {
-        print!("{}", crate::sim::families::table(&rows));
-        for r in &rows {
+        print!("{}", crate::sim::families::table(rows));
+        for r in rows {
             for (why, n) in &r.failures {
                 println!("{}: {n} × {why}", r.family);
             }

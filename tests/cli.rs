@@ -890,3 +890,76 @@ fn sighup_reloads_the_robot_tokens() {
     drop(server);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `sim-bench --seeds` runs each seed as `--seed` would and sums them per
+/// family; a bad list is refused with the flag named.
+#[test]
+fn sim_bench_over_several_seeds_sums_the_single_runs() {
+    let run = |seeds: &[&str]| {
+        let mut args = vec![
+            "sim-bench",
+            "--families",
+            "blocks,toys",
+            "--poses",
+            "2",
+            "--json",
+        ];
+        args.extend_from_slice(seeds);
+        let (ok, out, err) = graspd(&args);
+        assert!(ok, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).unwrap()
+    };
+    let both = run(&["--seeds", "3-4"]);
+    assert_eq!(both["seeds"], serde_json::json!([3, 4]));
+    let singles = [run(&["--seed", "3"]), run(&["--seed", "4"])];
+    for (k, family) in ["blocks", "toys"].iter().enumerate() {
+        let sum = &both["sum"][k];
+        assert_eq!(sum["family"], *family);
+        for field in [
+            "episodes",
+            "held_2",
+            "baseline_held",
+            "oracle_held",
+            "lost_to_baseline",
+        ] {
+            let single: u64 = singles.iter().map(|s| s[k][field].as_u64().unwrap()).sum();
+            assert_eq!(sum[field].as_u64(), Some(single), "{family} {field}");
+            assert_eq!(
+                both["runs"][0][k][field], singles[0][k][field],
+                "{family} {field}"
+            );
+        }
+    }
+    assert_eq!(both["sum"][0]["episodes"], 4);
+    let (ok, out, _) = graspd(&[
+        "sim-bench",
+        "--families",
+        "blocks",
+        "--poses",
+        "1",
+        "--seeds",
+        "3,5",
+    ]);
+    assert!(ok);
+    assert!(
+        out.contains("| family | seed 3 | seed 5 | all seeds |"),
+        "{out}"
+    );
+    for (bad, why) in [
+        ("5-3", "runs backwards"),
+        ("1-200", "more than 100 seeds"),
+        ("2,1-3", "seed 2 is listed twice"),
+        ("x", "is not a seed"),
+    ] {
+        let (ok, _, err) = graspd(&["sim-bench", "--families", "blocks", "--seeds", bad]);
+        assert!(
+            !ok && err.contains("--seeds") && err.contains(why),
+            "{bad}: {err}"
+        );
+    }
+    let (ok, _, err) = graspd(&["sim-bench", "--seeds", "1,2"]);
+    assert!(
+        !ok && err.contains("--seeds: applies with --families"),
+        "{err}"
+    );
+}

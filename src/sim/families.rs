@@ -788,6 +788,77 @@ pub fn table(rows: &[FamilyRow]) -> String {
     s
 }
 
+/// Runs of the same families on several seeds, summed per family (in the
+/// order the families first appear); the mean plan time is weighted by
+/// episodes, the failures summed by kind.
+pub fn merge(runs: &[Vec<FamilyRow>]) -> Vec<FamilyRow> {
+    let mut out: Vec<FamilyRow> = Vec::new();
+    for r in runs.iter().flatten() {
+        let Some(m) = out.iter_mut().find(|m| m.family == r.family) else {
+            out.push(r.clone());
+            continue;
+        };
+        let episodes = m.episodes + r.episodes;
+        m.plan_ms_mean = (m.plan_ms_mean * m.episodes as f64 + r.plan_ms_mean * r.episodes as f64)
+            / episodes.max(1) as f64;
+        m.episodes = episodes;
+        m.held_1 += r.held_1;
+        m.held_2 += r.held_2;
+        m.grasped += r.grasped;
+        m.baseline_held += r.baseline_held;
+        m.oracle_held += r.oracle_held;
+        m.lost_to_baseline += r.lost_to_baseline;
+        m.lost_to_oracle += r.lost_to_oracle;
+        for (why, n) in &r.failures {
+            match m.failures.iter_mut().find(|(w, _)| w == why) {
+                Some((_, k)) => *k += n,
+                None => m.failures.push((why.clone(), *n)),
+            }
+        }
+    }
+    out
+}
+
+/// Held within two views / the baseline's held, per family and seed, with
+/// the sums: one seed's 100 episodes move a family by a few, so whether
+/// graspd is below the baseline is read over several.
+pub fn seeds_table(seeds: &[u64], runs: &[Vec<FamilyRow>]) -> String {
+    let mut s = String::from("| family |");
+    for seed in seeds {
+        s += &format!(" seed {seed} |");
+    }
+    s += " all seeds | graspd lost, baseline held |\n|---|";
+    s += &"---|".repeat(seeds.len() + 2);
+    s.push('\n');
+    let cell = |rows: &[FamilyRow], family: Option<&str>| {
+        let (h, b) = rows
+            .iter()
+            .filter(|r| family.is_none_or(|f| r.family == f))
+            .fold((0, 0), |(h, b), r| (h + r.held_2, b + r.baseline_held));
+        format!("{h} / {b}")
+    };
+    let merged = merge(runs);
+    for m in &merged {
+        s += &format!("| {} |", m.family);
+        for rows in runs {
+            s += &format!(" {} |", cell(rows, Some(&m.family)));
+        }
+        s += &format!(
+            " **{}** / {} | {} |\n",
+            m.held_2, m.baseline_held, m.lost_to_baseline
+        );
+    }
+    s += "| **all** |";
+    for rows in runs {
+        s += &format!(" {} |", cell(rows, None));
+    }
+    let (h, b, l) = merged.iter().fold((0, 0, 0), |(h, b, l), m| {
+        (h + m.held_2, b + m.baseline_held, l + m.lost_to_baseline)
+    });
+    s += &format!(" **{h}** / {b} | {l} |\n");
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
