@@ -176,6 +176,13 @@ enum Command {
         /// Planner configuration (TOML) for `--families`.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// For `--families`: the hand the judge and the oracle execute with,
+        /// the `[gripper]` of this planner configuration (TOML; keys left out
+        /// are the defaults), where the real hand is not the one graspd and
+        /// the baseline plan with (`--config`'s): pads shorter or longer
+        /// than configured, thicker fingers.
+        #[arg(long)]
+        judge_hand: Option<PathBuf>,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
         /// table of graspd / the baseline per family and seed and the sums.
@@ -357,6 +364,7 @@ pub fn main() -> ExitCode {
             sensor,
             execution_error,
             config,
+            judge_hand,
             seeds,
             json,
         } => match (families, config) {
@@ -364,10 +372,17 @@ pub fn main() -> ExitCode {
                 families,
                 poses,
                 seeds.map_or(vec![seed], |s| s.0),
-                sensor,
-                execution_error,
+                Conditions {
+                    sensor,
+                    error: execution_error,
+                    judge_hand: judge_hand.as_deref(),
+                },
                 config.as_deref(),
                 json,
+            ),
+            (None, _) if judge_hand.is_some() => Err(
+                "--judge-hand: applies with --families; the arm benchmark judges with the UR5 profile's hand"
+                    .into(),
             ),
             (None, _) if seeds.is_some() => {
                 Err("--seeds: applies with --families; the arm benchmark takes one --seed".into())
@@ -472,16 +487,37 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
     Ok(Seeds(seeds))
 }
 
+/// How a families run's episodes are seen and executed: the sensor model,
+/// the arm's error, and the hand the judge executes with when it is not
+/// the configured one.
+struct Conditions<'a> {
+    sensor: SensorArg,
+    error: crate::sim::judge::ExecutionError,
+    judge_hand: Option<&'a Path>,
+}
+
 fn run_families(
     families: Vec<String>,
     episodes: usize,
     seeds: Vec<u64>,
-    sensor: SensorArg,
-    error: crate::sim::judge::ExecutionError,
+    conditions: Conditions,
     config: Option<&Path>,
     json: bool,
 ) -> Result<(), String> {
+    let Conditions {
+        sensor,
+        error,
+        judge_hand,
+    } = conditions;
     let config = load_config(config)?;
+    let hand = match judge_hand {
+        Some(p) => Some(
+            load_config(Some(p))
+                .map_err(|e| format!("--judge-hand: {e}"))?
+                .gripper,
+        ),
+        None => None,
+    };
     let sensor = match sensor {
         SensorArg::Kinect => crate::sim::Sensor::Kinect,
         SensorArg::Harsh => crate::sim::Sensor::Harsh,
@@ -496,7 +532,17 @@ fn run_families(
     };
     let runs = seeds
         .iter()
-        .map(|&seed| crate::sim::families::run(&families, episodes, seed, &config, sensor, error))
+        .map(|&seed| {
+            crate::sim::families::run(
+                &families,
+                episodes,
+                seed,
+                &config,
+                sensor,
+                error,
+                hand.as_ref(),
+            )
+        })
         .collect::<Result<Vec<_>, _>>()?;
     if let [rows] = &runs[..] {
         return print_families(rows, json);

@@ -963,3 +963,60 @@ fn sim_bench_over_several_seeds_sums_the_single_runs() {
         "{err}"
     );
 }
+
+/// `--judge-hand` executes with another hand than the one planned with:
+/// pads a centimetre shorter than configured miss flat objects that graspd
+/// (which keeps the tips above the table by its margin) planned for the
+/// configured pads, while the oracle, told the real hand, still holds them.
+#[test]
+fn sim_bench_judges_with_the_hand_it_is_given() {
+    let dir = std::env::temp_dir().join(format!("graspd-hand-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "sim-bench",
+            "--families",
+            "flat",
+            "--poses",
+            "20",
+            "--seed",
+            "41",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let (ok, out, err) = graspd(&args);
+        assert!(ok, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let row = &v[0];
+        let n = |f: &str| row[f].as_u64().unwrap();
+        (n("held_2"), n("oracle_held"), n("episodes"))
+    };
+    let short = dir.join("short.toml");
+    std::fs::write(&short, "[gripper]\nfinger_depth_m = 0.03\n").unwrap();
+    let (held, oracle, episodes) = run(&[]);
+    let (held_short, oracle_short, _) = run(&["--judge-hand", short.to_str().unwrap()]);
+    assert_eq!((oracle, oracle_short), (episodes, episodes));
+    assert!(
+        held_short < held,
+        "shorter pads held {held_short}, the configured hand {held}"
+    );
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[gripper]\nfinger_depth_m = -0.03\n").unwrap();
+    let (ok, _, err) = graspd(&[
+        "sim-bench",
+        "--families",
+        "flat",
+        "--judge-hand",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("--judge-hand") && err.contains("gripper.finger_depth_m"),
+        "{err}"
+    );
+    let (ok, _, err) = graspd(&["sim-bench", "--judge-hand", short.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("--judge-hand: applies with --families"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

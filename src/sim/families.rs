@@ -21,7 +21,7 @@ use super::oracle;
 use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
 use crate::cloud::PointCloud;
 use crate::planner::approach::footprint_rectangle;
-use crate::planner::config::PlannerConfig;
+use crate::planner::config::{GripperConfig, PlannerConfig};
 use crate::planner::geom::SplitMix64;
 use crate::planner::{self, isolate, Grasp, Outcome};
 
@@ -513,7 +513,10 @@ fn failure_name(f: Failure) -> &'static str {
     }
 }
 
-/// Runs `episodes` per family with `config`, seeded.
+/// Runs `episodes` per family with `config`, seeded. `hand` is the
+/// gripper the judge and the oracle execute with where it is not the one
+/// `config` describes (a hand measured wrong, or another hand): graspd and
+/// the baseline still plan with `config.gripper`.
 pub fn run(
     families: &[String],
     episodes: usize,
@@ -521,7 +524,9 @@ pub fn run(
     config: &PlannerConfig,
     sensor: Sensor,
     error: ExecutionError,
+    hand: Option<&GripperConfig>,
 ) -> Result<Vec<FamilyRow>, String> {
+    let actual = hand.unwrap_or(&config.gripper);
     let mut ycb = Vec::new();
     if families.iter().any(|f| f.starts_with("ycb")) {
         for p in ycb_paths() {
@@ -571,7 +576,7 @@ pub fn run(
             let arm = SplitMix64::new(seed ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407));
             let oracle = oracle::first_holding(
                 &scene,
-                &config.gripper,
+                actual,
                 config.collision.table_clearance_m,
                 0.5,
                 ORACLE_MARGIN_M,
@@ -580,7 +585,7 @@ pub fn run(
             let mut baseline = false;
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 let g = error.apply(&g, &mut arm.clone());
-                let jn = judge(&scene, &g, &config.gripper);
+                let jn = judge(&scene, &g, actual);
                 if jn.holds_at(0.5) {
                     row.baseline_held += 1;
                     baseline = true;
@@ -605,11 +610,7 @@ pub fn run(
                         alternatives,
                     } => {
                         row.grasped += 1;
-                        let j = judge(
-                            &scene,
-                            &error.apply(grasp, &mut arm.clone()),
-                            &config.gripper,
-                        );
+                        let j = judge(&scene, &error.apply(grasp, &mut arm.clone()), actual);
                         if j.holds_at(0.5) {
                             if view == 1 {
                                 row.held_1 += 1;
@@ -636,11 +637,8 @@ pub fn run(
                                 );
                                 // What the ranking passed over: each alternative judged.
                                 for (i, alt) in alternatives.iter().enumerate() {
-                                    let ja = judge(
-                                        &scene,
-                                        &error.apply(alt, &mut arm.clone()),
-                                        &config.gripper,
-                                    );
+                                    let ja =
+                                        judge(&scene, &error.apply(alt, &mut arm.clone()), actual);
                                     eprintln!(
                                         "  alternative {} {} (score {:.3}, δ {:.3}): {} (min μ {:.2})",
                                         i + 1,
@@ -867,7 +865,7 @@ mod tests {
     fn an_arm_far_off_holds_fewer_blocks_and_the_same_error_repeats() {
         let blocks = ["blocks".to_string()];
         let config = PlannerConfig::default();
-        let run = |error| run(&blocks, 8, 3, &config, Sensor::Kinect, error).unwrap();
+        let run = |error| run(&blocks, 8, 3, &config, Sensor::Kinect, error, None).unwrap();
         let exact = run(ExecutionError::default());
         assert!(exact[0].held_2 >= 7, "{:?}", exact[0]);
         // Every block is within the gripper's reach: the oracle holds all,
@@ -912,6 +910,7 @@ mod tests {
             config,
             Sensor::Kinect,
             error,
+            None,
         )
         .unwrap()[0]
             .held_2
@@ -978,6 +977,7 @@ mod tests {
             config,
             Sensor::Kinect,
             ExecutionError::default(),
+            None,
         )
         .unwrap()[0]
             .held_2
