@@ -569,6 +569,9 @@ fn print_families(rows: &[crate::sim::families::FamilyRow], json: bool) -> Resul
         );
     } else {
         print!("{}", crate::sim::families::table(rows));
+        println!("\ngraspd's grasps held / answered, by the frame they came from:\n");
+        print!("{}", crate::sim::families::approach_table(rows));
+        println!();
         for r in rows {
             for (why, n) in &r.failures {
                 println!("{}: {n} × {why}", r.family);

@@ -931,6 +931,28 @@ fn sim_bench_over_several_seeds_sums_the_single_runs() {
         }
     }
     assert_eq!(both["sum"][0]["episodes"], 4);
+    // Every answered grasp is counted under the kind of frame it came from:
+    // the kinds sum to the answered and the held, over one seed and summed.
+    let kinds = |row: &serde_json::Value| {
+        let by = row["by_approach"].as_array().unwrap().clone();
+        let answered: u64 = by.iter().map(|k| k[1].as_u64().unwrap()).sum();
+        let held: u64 = by.iter().map(|k| k[2].as_u64().unwrap()).sum();
+        (answered, held)
+    };
+    for row in singles
+        .iter()
+        .flat_map(|s| s.as_array().unwrap())
+        .chain(both["sum"].as_array().unwrap())
+    {
+        assert_eq!(
+            kinds(row),
+            (
+                row["grasped"].as_u64().unwrap(),
+                row["held_2"].as_u64().unwrap()
+            ),
+            "{row}"
+        );
+    }
     let (ok, out, _) = graspd(&[
         "sim-bench",
         "--families",

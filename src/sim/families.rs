@@ -64,6 +64,48 @@ pub struct FamilyRow {
     pub failures: Vec<(String, usize)>,
     /// Mean planner time per view [ms].
     pub plan_ms_mean: f64,
+    /// graspd's answered grasps by the kind of frame they came from
+    /// ([`approach_kind`]): (kind, answered, held at μ = 0.5), in
+    /// [`APPROACH_KINDS`] order, kinds never answered left out.
+    pub by_approach: Vec<(String, usize, usize)>,
+}
+
+/// The kinds of frame a grasp comes from, as [`approach_kind`] names them.
+pub const APPROACH_KINDS: [&str; 5] = [
+    "from above",
+    "tilted",
+    "from the side",
+    "the view's",
+    "footprint fallback",
+];
+
+/// The kind of frame an approach name belongs to: `top_down*` from above,
+/// `tilted_*`, `side_*`, the paper's `view*`, and the footprint fallback.
+pub fn approach_kind(approach: &str) -> &'static str {
+    let [above, tilted, side, view, fallback] = APPROACH_KINDS;
+    match approach {
+        a if a.starts_with("top_down") => above,
+        a if a.starts_with("tilted") => tilted,
+        a if a.starts_with("side") => side,
+        a if a == planner::FOOTPRINT => fallback,
+        _ => view,
+    }
+}
+
+/// Adds one answered grasp of `kind` to `tally`, held or not, keeping
+/// [`APPROACH_KINDS`] order.
+fn tally(tally: &mut Vec<(String, usize, usize)>, kind: &str, answered: usize, held: usize) {
+    match tally.iter_mut().find(|(k, _, _)| k == kind) {
+        Some((_, a, h)) => {
+            *a += answered;
+            *h += held;
+        }
+        None => {
+            tally.push((kind.to_string(), answered, held));
+            let order = |k: &str| APPROACH_KINDS.iter().position(|x| *x == k);
+            tally.sort_by_key(|(k, _, _)| order(k));
+        }
+    }
 }
 
 /// A closed mesh from a function giving the radius along each unit direction
@@ -552,6 +594,7 @@ pub fn run(
             lost_to_oracle: 0,
             failures: Vec::new(),
             plan_ms_mean: 0.0,
+            by_approach: Vec::new(),
         };
         let (mut plan_ms, mut views) = (0.0, 0usize);
         for k in 0..episodes {
@@ -611,6 +654,8 @@ pub fn run(
                     } => {
                         row.grasped += 1;
                         let j = judge(&scene, &error.apply(grasp, &mut arm.clone()), actual);
+                        let kind = approach_kind(&grasp.approach);
+                        tally(&mut row.by_approach, kind, 1, j.holds_at(0.5) as usize);
                         if j.holds_at(0.5) {
                             if view == 1 {
                                 row.held_1 += 1;
@@ -786,6 +831,39 @@ pub fn table(rows: &[FamilyRow]) -> String {
     s
 }
 
+/// graspd's answered grasps held / answered per family and kind of frame:
+/// where the grasps come from, and which kind holds less.
+pub fn approach_table(rows: &[FamilyRow]) -> String {
+    let mut s = String::from("| family |");
+    for kind in APPROACH_KINDS {
+        s += &format!(" {kind} |");
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(APPROACH_KINDS.len());
+    s.push('\n');
+    let mut all = Vec::new();
+    for r in rows {
+        for (kind, answered, held) in &r.by_approach {
+            tally(&mut all, kind, *answered, *held);
+        }
+    }
+    let mut line = |name: &str, by: &[(String, usize, usize)]| {
+        s += &format!("| {name} |");
+        for kind in APPROACH_KINDS {
+            s += &match by.iter().find(|(k, _, _)| k == kind) {
+                Some((_, answered, held)) => format!(" {held} / {answered} |"),
+                None => " |".to_string(),
+            };
+        }
+        s.push('\n');
+    };
+    for r in rows {
+        line(&r.family, &r.by_approach);
+    }
+    line("**all**", &all);
+    s
+}
+
 /// Runs of the same families on several seeds, summed per family (in the
 /// order the families first appear); the mean plan time is weighted by
 /// episodes, the failures summed by kind.
@@ -812,6 +890,9 @@ pub fn merge(runs: &[Vec<FamilyRow>]) -> Vec<FamilyRow> {
                 Some((_, k)) => *k += n,
                 None => m.failures.push((why.clone(), *n)),
             }
+        }
+        for (kind, answered, held) in &r.by_approach {
+            tally(&mut m.by_approach, kind, *answered, *held);
         }
     }
     out
@@ -860,6 +941,32 @@ pub fn seeds_table(seeds: &[u64], runs: &[Vec<FamilyRow>]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn approach_names_fall_into_their_kinds() {
+        for (name, kind) in [
+            ("top_down", "from above"),
+            ("top_down_rect_turned", "from above"),
+            ("tilted_62_face3", "tilted"),
+            ("side_face0", "from the side"),
+            ("view", "the view's"),
+            ("view_turned", "the view's"),
+            (planner::FOOTPRINT, "footprint fallback"),
+        ] {
+            assert_eq!(approach_kind(name), kind, "{name}");
+        }
+        let mut t = Vec::new();
+        tally(&mut t, "tilted", 2, 1);
+        tally(&mut t, "from above", 3, 3);
+        tally(&mut t, "tilted", 1, 0);
+        assert_eq!(
+            t,
+            vec![
+                ("from above".to_string(), 3, 3),
+                ("tilted".to_string(), 3, 1)
+            ]
+        );
+    }
 
     #[test]
     fn an_arm_far_off_holds_fewer_blocks_and_the_same_error_repeats() {
