@@ -92,18 +92,18 @@ pub fn approach_kind(approach: &str) -> &'static str {
     }
 }
 
-/// Adds one answered grasp of `kind` to `tally`, held or not, keeping
+/// Adds `answered` grasps of `kind`, `held` of them held, to `by`, keeping
 /// [`APPROACH_KINDS`] order.
-fn tally(tally: &mut Vec<(String, usize, usize)>, kind: &str, answered: usize, held: usize) {
-    match tally.iter_mut().find(|(k, _, _)| k == kind) {
+fn tally(by: &mut Vec<(String, usize, usize)>, kind: &str, answered: usize, held: usize) {
+    match by.iter_mut().find(|(k, _, _)| k == kind) {
         Some((_, a, h)) => {
             *a += answered;
             *h += held;
         }
         None => {
-            tally.push((kind.to_string(), answered, held));
+            by.push((kind.to_string(), answered, held));
             let order = |k: &str| APPROACH_KINDS.iter().position(|x| *x == k);
-            tally.sort_by_key(|(k, _, _)| order(k));
+            by.sort_by_key(|(k, _, _)| order(k));
         }
     }
 }
