@@ -964,7 +964,12 @@ fn sim_bench_over_several_seeds_sums_the_single_runs() {
     ]);
     assert!(ok);
     assert!(
-        out.contains("| family | seed 3 | seed 5 | all seeds |"),
+        out.contains("| family | seed 3 | seed 5 | all seeds | graspd lost, baseline held | baseline lost, graspd held | sign test p |"),
+        "{out}"
+    );
+    // Two blocks, each held by both: no discordant episode, p = 1.
+    assert!(
+        out.contains("| blocks | 1 / 1 | 1 / 1 | **2** / 2 | 0 | 0 | 1.00 |"),
         "{out}"
     );
     for (bad, why) in [

@@ -906,8 +906,8 @@ pub fn seeds_table(seeds: &[u64], runs: &[Vec<FamilyRow>]) -> String {
     for seed in seeds {
         s += &format!(" seed {seed} |");
     }
-    s += " all seeds | graspd lost, baseline held |\n|---|";
-    s += &"---|".repeat(seeds.len() + 2);
+    s += " all seeds | graspd lost, baseline held | baseline lost, graspd held | sign test p |\n|---|";
+    s += &"---|".repeat(seeds.len() + 4);
     s.push('\n');
     let cell = |rows: &[FamilyRow], family: Option<&str>| {
         let (h, b) = rows
@@ -922,25 +922,77 @@ pub fn seeds_table(seeds: &[u64], runs: &[Vec<FamilyRow>]) -> String {
         for rows in runs {
             s += &format!(" {} |", cell(rows, Some(&m.family)));
         }
+        let won = won_from_baseline(m);
         s += &format!(
-            " **{}** / {} | {} |\n",
-            m.held_2, m.baseline_held, m.lost_to_baseline
+            " **{}** / {} | {} | {won} | {:.2} |\n",
+            m.held_2,
+            m.baseline_held,
+            m.lost_to_baseline,
+            sign_test_p(m.lost_to_baseline, won)
         );
     }
     s += "| **all** |";
     for rows in runs {
         s += &format!(" {} |", cell(rows, None));
     }
-    let (h, b, l) = merged.iter().fold((0, 0, 0), |(h, b, l), m| {
-        (h + m.held_2, b + m.baseline_held, l + m.lost_to_baseline)
+    let (h, b, l, w) = merged.iter().fold((0, 0, 0, 0), |(h, b, l, w), m| {
+        (
+            h + m.held_2,
+            b + m.baseline_held,
+            l + m.lost_to_baseline,
+            w + won_from_baseline(m),
+        )
     });
-    s += &format!(" **{h}** / {b} | {l} |\n");
+    s += &format!(" **{h}** / {b} | {l} | {w} | {:.2} |\n", sign_test_p(l, w));
     s
+}
+
+/// The episodes the baseline lost and graspd held: graspd's held, less
+/// those both held (the baseline's held, less those graspd lost).
+fn won_from_baseline(r: &FamilyRow) -> usize {
+    (r.held_2 + r.lost_to_baseline).saturating_sub(r.baseline_held)
+}
+
+/// The exact two-sided sign test on paired episodes: the chance, were
+/// graspd and the baseline equally good on the episodes where one of them
+/// failed, of a split at least as uneven as `a` against `b` (1 with no
+/// such episodes). A family a few episodes under the baseline with p near
+/// 1 is not shown to be worse; one with p under 0.05 is.
+pub fn sign_test_p(a: usize, b: usize) -> f64 {
+    let n = a + b;
+    let k = a.min(b);
+    // ln C(n, i) − n ln 2, summed as probabilities for i = 0..=k.
+    let mut ln_c = 0.0f64;
+    let mut tail = 0.0;
+    for i in 0..=k {
+        if i > 0 {
+            ln_c += ((n - i + 1) as f64).ln() - (i as f64).ln();
+        }
+        tail += (ln_c - n as f64 * std::f64::consts::LN_2).exp();
+    }
+    (2.0 * tail).min(1.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sign_test_reads_even_splits_as_chance_and_lopsided_ones_as_not() {
+        assert_eq!(sign_test_p(0, 0), 1.0);
+        assert_eq!(sign_test_p(3, 3), 1.0);
+        // 0 against 5: 2 / 32.
+        assert!((sign_test_p(0, 5) - 0.0625).abs() < 1e-12);
+        assert!((sign_test_p(5, 0) - 0.0625).abs() < 1e-12);
+        // 1 against 9: 2 × 11 / 1024.
+        assert!((sign_test_p(9, 1) - 22.0 / 1024.0).abs() < 1e-12);
+        // 12 against 6 (pebbles over ten seeds): not shown to differ.
+        let p = sign_test_p(12, 6);
+        assert!((0.2..0.3).contains(&p), "{p}");
+        // Large counts do not underflow: 500 against 500, 450 against 550.
+        assert!((sign_test_p(500, 500) - 1.0).abs() < 1e-9);
+        assert!(sign_test_p(450, 550) < 0.01);
+    }
 
     #[test]
     fn approach_names_fall_into_their_kinds() {
