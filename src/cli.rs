@@ -185,7 +185,9 @@ enum Command {
         judge_hand: Option<PathBuf>,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
-        /// table of graspd / the baseline per family and seed and the sums.
+        /// table of graspd / the baseline per family and seed and the sums,
+        /// with the episodes only one of the two held (both ways) and the
+        /// sign test on them.
         #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
         seeds: Option<Seeds>,
         #[arg(long)]
