@@ -471,7 +471,10 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
         };
         let (lo, hi) = match part.split_once('-') {
             Some((a, b)) => (number(a)?, number(b)?),
-            None => (number(part)?, number(part)?),
+            None => {
+                let n = number(part)?;
+                (n, n)
+            }
         };
         if lo > hi {
             return Err(format!("{part:?} runs backwards (write {hi}-{lo})"));

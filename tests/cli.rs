@@ -891,23 +891,20 @@ fn sighup_reloads_the_robot_tokens() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `graspd sim-bench ARGS --json`, which must succeed, parsed.
+fn sim_bench_json(args: &[&str]) -> serde_json::Value {
+    let args = [&["sim-bench"], args, &["--json"]].concat();
+    let (ok, out, err) = graspd(&args);
+    assert!(ok, "{err}");
+    serde_json::from_str(&out).unwrap()
+}
+
 /// `sim-bench --seeds` runs each seed as `--seed` would and sums them per
 /// family; a bad list is refused with the flag named.
 #[test]
 fn sim_bench_over_several_seeds_sums_the_single_runs() {
     let run = |seeds: &[&str]| {
-        let mut args = vec![
-            "sim-bench",
-            "--families",
-            "blocks,toys",
-            "--poses",
-            "2",
-            "--json",
-        ];
-        args.extend_from_slice(seeds);
-        let (ok, out, err) = graspd(&args);
-        assert!(ok, "{err}");
-        serde_json::from_str::<serde_json::Value>(&out).unwrap()
+        sim_bench_json(&[&["--families", "blocks,toys", "--poses", "2"], seeds].concat())
     };
     let both = run(&["--seeds", "3-4"]);
     assert_eq!(both["seeds"], serde_json::json!([3, 4]));
@@ -1000,20 +997,8 @@ fn sim_bench_judges_with_the_hand_it_is_given() {
     let dir = std::env::temp_dir().join(format!("graspd-hand-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let run = |extra: &[&str]| {
-        let mut args = vec![
-            "sim-bench",
-            "--families",
-            "flat",
-            "--poses",
-            "20",
-            "--seed",
-            "41",
-            "--json",
-        ];
-        args.extend_from_slice(extra);
-        let (ok, out, err) = graspd(&args);
-        assert!(ok, "{err}");
-        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let base = ["--families", "flat", "--poses", "20", "--seed", "41"];
+        let v = sim_bench_json(&[&base[..], extra].concat());
         let row = &v[0];
         let n = |f: &str| row[f].as_u64().unwrap();
         (n("held_2"), n("oracle_held"), n("episodes"))
