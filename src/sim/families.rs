@@ -667,10 +667,11 @@ pub fn run(
                                 dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                                 let hand = grasp.world_from_tcp().rotation;
                                 eprintln!(
-                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (min μ {:.2}, contacts {:.3} m apart, opening {:.3} m, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
+                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (score {:.3}, min μ {:.2}, contacts {:.3} m apart, opening {:.3} m, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
                                     yaw.to_degrees(),
                                     elevation.to_degrees(),
                                     azimuth.to_degrees(),
+                                    grasp.score,
                                     j.min_mu,
                                     j.contact_width_m,
                                     grasp.opening_m,
