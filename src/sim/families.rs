@@ -959,7 +959,7 @@ fn won_from_baseline(r: &FamilyRow) -> usize {
 /// failed, of a split at least as uneven as `a` against `b` (1 with no
 /// such episodes). A family a few episodes under the baseline with p near
 /// 1 is not shown to be worse; one with p under 0.05 is.
-pub fn sign_test_p(a: usize, b: usize) -> f64 {
+fn sign_test_p(a: usize, b: usize) -> f64 {
     let n = a + b;
     let k = a.min(b);
     // ln C(n, i) − n ln 2, summed as probabilities for i = 0..=k.
