@@ -183,6 +183,14 @@ enum Command {
         /// than configured, thicker fingers.
         #[arg(long)]
         judge_hand: Option<PathBuf>,
+        /// For `--families`: the judge's model of the lift, `GRIP_N,COMPLIANCE_MM`
+        /// — each pad's grip force [N] and how far a pad gives before it
+        /// presses firmly [mm], for graspd, the baseline and the oracle
+        /// alike. Every figure in the docs is the default 40,2; others ask
+        /// whether a result holds under a judge graspd was not tuned on (a
+        /// weaker grip, stiffer pads).
+        #[arg(long, value_parser = parse_judge_physics, default_value = "40,2")]
+        judge_physics: crate::sim::judge::Physics,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
         /// table of graspd / the baseline per family and seed and the sums,
@@ -367,6 +375,7 @@ pub fn main() -> ExitCode {
             execution_error,
             config,
             judge_hand,
+            judge_physics,
             seeds,
             json,
         } => match (families, config) {
@@ -378,9 +387,14 @@ pub fn main() -> ExitCode {
                     sensor,
                     error: execution_error,
                     judge_hand: judge_hand.as_deref(),
+                    physics: judge_physics,
                 },
                 config.as_deref(),
                 json,
+            ),
+            (None, _) if judge_physics != crate::sim::judge::Physics::default() => Err(
+                "--judge-physics: applies with --families; the arm benchmark judges with the default physics"
+                    .into(),
             ),
             (None, _) if judge_hand.is_some() => Err(
                 "--judge-hand: applies with --families; the arm benchmark judges with the UR5 profile's hand"
@@ -452,6 +466,30 @@ fn parse_execution_error(s: &str) -> Result<crate::sim::judge::ExecutionError, S
     }
 }
 
+/// `--judge-physics GRIP_N,COMPLIANCE_MM`: a grip force in 1..=1000 N and
+/// a pad compliance in 0..=10 mm; the rest of the judge's physics is the
+/// default.
+fn parse_judge_physics(s: &str) -> Result<crate::sim::judge::Physics, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{s:?} is not GRIP_N,COMPLIANCE_MM (two numbers)"))?;
+    match v[..] {
+        [grip, mm] if (1.0..=1000.0).contains(&grip) && (0.0..=10.0).contains(&mm) => {
+            Ok(crate::sim::judge::Physics {
+                grip_force_n: grip,
+                pad_compliance_m: mm / 1000.0,
+                ..Default::default()
+            })
+        }
+        [_, _] => Err(format!(
+            "{s:?}: GRIP_N must be in 1..=1000 and COMPLIANCE_MM in 0..=10"
+        )),
+        _ => Err(format!("{s:?} is not GRIP_N,COMPLIANCE_MM (two numbers)")),
+    }
+}
+
 /// `--seeds`: distinct seeds, each the run of one `--seed`.
 #[derive(Debug, Clone)]
 struct Seeds(Vec<u64>);
@@ -499,6 +537,7 @@ struct Conditions<'a> {
     sensor: SensorArg,
     error: crate::sim::judge::ExecutionError,
     judge_hand: Option<&'a Path>,
+    physics: crate::sim::judge::Physics,
 }
 
 fn run_families(
@@ -513,6 +552,7 @@ fn run_families(
         sensor,
         error,
         judge_hand,
+        physics,
     } = conditions;
     let config = load_config(config)?;
     let hand = match judge_hand {
@@ -544,8 +584,11 @@ fn run_families(
                 seed,
                 &config,
                 sensor,
-                error,
-                hand.as_ref(),
+                &crate::sim::families::Execution {
+                    error,
+                    hand: hand.as_ref(),
+                    physics,
+                },
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
@@ -576,6 +619,8 @@ fn print_families(rows: &[crate::sim::families::FamilyRow], json: bool) -> Resul
         print!("{}", crate::sim::families::table(rows));
         println!("\ngraspd's grasps held / answered, by the frame they came from:\n");
         print!("{}", crate::sim::families::approach_table(rows));
+        println!("\nHeld within two views / the baseline's, at other friction coefficients:\n");
+        print!("{}", crate::sim::families::mu_table(rows));
         println!();
         for r in rows {
             for (why, n) in &r.failures {

@@ -1032,3 +1032,56 @@ fn sim_bench_judges_with_the_hand_it_is_given() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--judge-physics` judges under another model of the lift: a grip of a
+/// few newtons a pad holds fewer lying YCB objects (hundreds of grams) at
+/// μ = 0.5 than the default 40 N, for graspd and the oracle, while graspd
+/// plans the same grasps; the friction sweep in `--json` agrees with the
+/// table's columns at μ = 0.5; out-of-range values are refused by name.
+#[test]
+fn sim_bench_judges_under_the_physics_it_is_given() {
+    let run = |extra: &[&str]| {
+        let base = ["--families", "ycb_lying", "--poses", "6", "--seed", "3"];
+        sim_bench_json(&[&base[..], extra].concat())[0].clone()
+    };
+    let n = |row: &serde_json::Value, f: &str| row[f].as_u64().unwrap();
+    let default = run(&[]);
+    let weak = run(&["--judge-physics", "3,2"]);
+    assert_eq!(n(&weak, "grasped"), n(&default, "grasped"), "{weak}");
+    assert!(
+        n(&weak, "held_2") < n(&default, "held_2"),
+        "{weak} vs {default}"
+    );
+    assert!(n(&weak, "oracle_held") <= n(&default, "oracle_held"));
+    for row in [&default, &weak] {
+        let half = row["held_at_mu"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e[0].as_f64() == Some(0.5))
+            .unwrap()
+            .clone();
+        assert_eq!(
+            (half[1].as_u64().unwrap(), half[2].as_u64().unwrap()),
+            (n(row, "held_2"), n(row, "baseline_held")),
+            "{row}"
+        );
+    }
+    for (bad, why) in [
+        ("0,2", "GRIP_N must be in 1..=1000"),
+        ("40,11", "COMPLIANCE_MM in 0..=10"),
+        ("40", "is not GRIP_N,COMPLIANCE_MM"),
+        ("40,x", "is not GRIP_N,COMPLIANCE_MM"),
+    ] {
+        let (ok, _, err) = graspd(&["sim-bench", "--families", "flat", "--judge-physics", bad]);
+        assert!(
+            !ok && err.contains("--judge-physics") && err.contains(why),
+            "{bad}: {err}"
+        );
+    }
+    let (ok, _, err) = graspd(&["sim-bench", "--judge-physics", "20,2"]);
+    assert!(
+        !ok && err.contains("--judge-physics: applies with --families"),
+        "{err}"
+    );
+}

@@ -15,7 +15,7 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use super::bench::count;
-use super::judge::{judge, ExecutionError, Failure};
+use super::judge::{judge_with, ExecutionError, Failure, Judgement, Physics};
 use super::mesh::Mesh;
 use super::oracle;
 use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
@@ -68,6 +68,28 @@ pub struct FamilyRow {
     /// ([`approach_kind`]): (kind, answered, held at μ = 0.5), in
     /// [`APPROACH_KINDS`] order, kinds never answered left out.
     pub by_approach: Vec<(String, usize, usize)>,
+    /// Held at each friction coefficient of [`MU_SWEEP`]: (μ, graspd
+    /// within two views, the baseline). The μ = 0.5 entry is `held_2` and
+    /// `baseline_held`.
+    pub held_at_mu: Vec<(f64, usize, usize)>,
+}
+
+/// The friction coefficients `held_at_mu` counts at: whether a lead over
+/// the baseline at μ = 0.5 holds on slipperier and grippier surfaces.
+pub const MU_SWEEP: [f64; 6] = [0.3, 0.4, 0.5, 0.6, 0.8, 1.0];
+
+/// How the episodes' grasps are executed and judged, the same for graspd,
+/// the baseline and the oracle.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Execution<'a> {
+    /// The arm's error.
+    pub error: ExecutionError,
+    /// The hand the judge and the oracle execute with where it is not the
+    /// one the planner's configuration describes (a hand measured wrong,
+    /// or another hand): graspd and the baseline still plan with theirs.
+    pub hand: Option<&'a GripperConfig>,
+    /// The judge's model of the pads and the lift.
+    pub physics: Physics,
 }
 
 /// The kinds of frame a grasp comes from, as [`approach_kind`] names them.
@@ -555,20 +577,23 @@ fn failure_name(f: Failure) -> &'static str {
     }
 }
 
-/// Runs `episodes` per family with `config`, seeded. `hand` is the
-/// gripper the judge and the oracle execute with where it is not the one
-/// `config` describes (a hand measured wrong, or another hand): graspd and
-/// the baseline still plan with `config.gripper`.
+/// Runs `episodes` per family with `config`, seeded, seen by `sensor`
+/// and executed and judged as `execution` says.
 pub fn run(
     families: &[String],
     episodes: usize,
     seed: u64,
     config: &PlannerConfig,
     sensor: Sensor,
-    error: ExecutionError,
-    hand: Option<&GripperConfig>,
+    execution: &Execution<'_>,
 ) -> Result<Vec<FamilyRow>, String> {
+    let Execution {
+        error,
+        hand,
+        physics,
+    } = *execution;
     let actual = hand.unwrap_or(&config.gripper);
+    let judge = |scene: &Scene, g: &Grasp| judge_with(scene, g, actual, &physics);
     let mut ycb = Vec::new();
     if families.iter().any(|f| f.starts_with("ycb")) {
         for p in ycb_paths() {
@@ -595,6 +620,7 @@ pub fn run(
             failures: Vec::new(),
             plan_ms_mean: 0.0,
             by_approach: Vec::new(),
+            held_at_mu: MU_SWEEP.iter().map(|&mu| (mu, 0, 0)).collect(),
         };
         let (mut plan_ms, mut views) = (0.0, 0usize);
         for k in 0..episodes {
@@ -623,12 +649,16 @@ pub fn run(
                 config.collision.table_clearance_m,
                 0.5,
                 ORACLE_MARGIN_M,
+                &physics,
             );
             row.oracle_held += usize::from(oracle.is_some());
             let mut baseline = false;
+            // The two judgements the friction sweep reads.
+            let (mut naive, mut ours): (Option<Judgement>, Option<Judgement>) = (None, None);
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 let g = error.apply(&g, &mut arm.clone());
-                let jn = judge(&scene, &g, actual);
+                let jn = judge(&scene, &g);
+                naive = Some(jn);
                 if jn.holds_at(0.5) {
                     row.baseline_held += 1;
                     baseline = true;
@@ -653,7 +683,8 @@ pub fn run(
                         alternatives,
                     } => {
                         row.grasped += 1;
-                        let j = judge(&scene, &error.apply(grasp, &mut arm.clone()), actual);
+                        let j = judge(&scene, &error.apply(grasp, &mut arm.clone()));
+                        ours = Some(j);
                         let kind = approach_kind(&grasp.approach);
                         tally(&mut row.by_approach, kind, 1, j.holds_at(0.5) as usize);
                         if j.holds_at(0.5) {
@@ -683,8 +714,7 @@ pub fn run(
                                 );
                                 // What the ranking passed over: each alternative judged.
                                 for (i, alt) in alternatives.iter().enumerate() {
-                                    let ja =
-                                        judge(&scene, &error.apply(alt, &mut arm.clone()), actual);
+                                    let ja = judge(&scene, &error.apply(alt, &mut arm.clone()));
                                     eprintln!(
                                         "  alternative {} {} (score {:.3}, δ {:.3}): {} (min μ {:.2})",
                                         i + 1,
@@ -735,6 +765,10 @@ pub fn run(
                     }
                 }
                 break;
+            }
+            for (mu, held, baseline_held) in &mut row.held_at_mu {
+                *held += usize::from(ours.is_some_and(|j| j.holds_at(*mu)));
+                *baseline_held += usize::from(naive.is_some_and(|j| j.holds_at(*mu)));
             }
             if row.held_2 == held_before {
                 row.lost_to_baseline += usize::from(baseline);
@@ -895,8 +929,40 @@ pub fn merge(runs: &[Vec<FamilyRow>]) -> Vec<FamilyRow> {
         for (kind, answered, held) in &r.by_approach {
             tally(&mut m.by_approach, kind, *answered, *held);
         }
+        for (sum, add) in m.held_at_mu.iter_mut().zip(&r.held_at_mu) {
+            sum.1 += add.1;
+            sum.2 += add.2;
+        }
     }
     out
+}
+
+/// graspd held within two views / the baseline's held per family at each
+/// friction coefficient of [`MU_SWEEP`], with the sums.
+pub fn mu_table(rows: &[FamilyRow]) -> String {
+    let mut s = String::from("| family |");
+    for mu in MU_SWEEP {
+        s += &format!(" μ = {mu:.1} |");
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(MU_SWEEP.len());
+    s.push('\n');
+    let mut all = vec![(0, 0); MU_SWEEP.len()];
+    for r in rows {
+        s += &format!("| {} |", r.family);
+        for (k, (_, held, baseline)) in r.held_at_mu.iter().enumerate() {
+            s += &format!(" {held} / {baseline} |");
+            all[k].0 += held;
+            all[k].1 += baseline;
+        }
+        s.push('\n');
+    }
+    s += "| **all** |";
+    for (held, baseline) in all {
+        s += &format!(" {held} / {baseline} |");
+    }
+    s.push('\n');
+    s
 }
 
 /// Held within two views / the baseline's held, per family and seed, with
@@ -977,6 +1043,7 @@ fn sign_test_p(a: usize, b: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::judge::judge;
 
     #[test]
     fn the_sign_test_reads_even_splits_as_chance_and_lopsided_ones_as_not() {
@@ -1025,7 +1092,13 @@ mod tests {
     fn an_arm_far_off_holds_fewer_blocks_and_the_same_error_repeats() {
         let blocks = ["blocks".to_string()];
         let config = PlannerConfig::default();
-        let run = |error| run(&blocks, 8, 3, &config, Sensor::Kinect, error, None).unwrap();
+        let run = |error| {
+            let execution = Execution {
+                error,
+                ..Execution::default()
+            };
+            run(&blocks, 8, 3, &config, Sensor::Kinect, &execution).unwrap()
+        };
         let exact = run(ExecutionError::default());
         assert!(exact[0].held_2 >= 7, "{:?}", exact[0]);
         // Every block is within the gripper's reach: the oracle holds all,
@@ -1056,6 +1129,56 @@ mod tests {
         );
     }
 
+    #[test]
+    fn the_friction_sweep_counts_the_table_at_one_half_and_grows_with_mu() {
+        let run = |physics| {
+            let execution = Execution {
+                physics,
+                ..Execution::default()
+            };
+            let rows = run(
+                &["pebbles".to_string()],
+                12,
+                1,
+                &PlannerConfig::default(),
+                Sensor::Kinect,
+                &execution,
+            )
+            .unwrap();
+            rows[0].clone()
+        };
+        let r = run(Physics::default());
+        let at = |r: &FamilyRow, mu: f64| *r.held_at_mu.iter().find(|e| e.0 == mu).unwrap();
+        assert_eq!(at(&r, 0.5), (0.5, r.held_2, r.baseline_held), "{r:?}");
+        for pair in r.held_at_mu.windows(2) {
+            assert!(pair[0].1 <= pair[1].1 && pair[0].2 <= pair[1].2, "{r:?}");
+        }
+        // Small pebbles are light: their weight needs no friction to
+        // speak of, so what slips at μ = 0.3 is the contacts' slant.
+        assert!(
+            at(&r, 0.3).1 < at(&r, 1.0).1 || at(&r, 0.3).1 == r.episodes,
+            "{r:?}"
+        );
+        // A grip of 0.1 N a pad lifts at most 6 g at μ = 0.3 (0.3 × 0.2 N):
+        // a pebble 2–6 cm across is 2–60 g at 500 kg/m³, so fewer are held.
+        let weak = run(Physics {
+            grip_force_n: 0.1,
+            ..Physics::default()
+        });
+        assert_eq!(weak.grasped, r.grasped, "the same plans: {weak:?}");
+        assert!(at(&weak, 0.3).1 < at(&r, 0.3).1, "{weak:?} vs {r:?}");
+        assert!(at(&weak, 0.3).2 <= at(&r, 0.3).2, "{weak:?} vs {r:?}");
+        let table = mu_table(std::slice::from_ref(&r));
+        assert!(
+            table.contains(&format!(
+                "| pebbles | {} / {} |",
+                at(&r, 0.3).1,
+                at(&r, 0.3).2
+            )),
+            "{table}"
+        );
+    }
+
     /// Episodes of `family` (seed 1) held within two views with an arm
     /// 3 mm / 1.5° off (σ), the error of the benchmark's `--execution-error 3,1.5`.
     fn held_under_arm_error(family: &str, episodes: usize, config: &PlannerConfig) -> usize {
@@ -1069,8 +1192,10 @@ mod tests {
             1,
             config,
             Sensor::Kinect,
-            error,
-            None,
+            &Execution {
+                error,
+                ..Execution::default()
+            },
         )
         .unwrap()[0]
             .held_2
@@ -1136,8 +1261,7 @@ mod tests {
             1,
             config,
             Sensor::Kinect,
-            ExecutionError::default(),
-            None,
+            &Execution::default(),
         )
         .unwrap()[0]
             .held_2

@@ -118,16 +118,36 @@ impl ExecutionError {
 /// Samples per pad side (a 9 × 9 grid over the pad).
 const GRID: usize = 9;
 
-/// How far a pad gives before it is pressed firmly [m].
-const PAD_COMPLIANCE_M: f64 = 0.002;
+/// The judge's model of the pads and the lift. [`Physics::default`] is
+/// the one every figure in the docs was measured with; the others are
+/// there to ask whether a result holds under another model of the same
+/// lift (a weaker grip, stiffer or softer pads) — a judge graspd was not
+/// tuned on.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Physics {
+    /// The grip force of each pad [N] (a parallel-jaw gripper at a
+    /// moderate setting: 40).
+    pub grip_force_n: f64,
+    /// How far a pad gives before it is pressed firmly [m] (2 mm): every
+    /// pad point within this of its first touch is in contact.
+    pub pad_compliance_m: f64,
+    /// The effective radius of a soft pad's torsional friction [m] (6 mm).
+    pub torsion_radius_m: f64,
+    /// The objects' density [kg/m³] (everyday things — wood, plastic,
+    /// hollow containers: 500).
+    pub density_kg_m3: f64,
+}
 
-/// Lifting: the grip force of each pad [N] (a parallel-jaw gripper at a
-/// moderate setting), the objects' density [kg/m³] (everyday things: wood,
-/// plastic, hollow containers), and the effective radius of a soft pad's
-/// torsional friction [m].
-const GRIP_FORCE_N: f64 = 40.0;
-const DENSITY_KG_M3: f64 = 500.0;
-const TORSION_RADIUS_M: f64 = 0.006;
+impl Default for Physics {
+    fn default() -> Self {
+        Self {
+            grip_force_n: 40.0,
+            pad_compliance_m: 0.002,
+            torsion_radius_m: 0.006,
+            density_kg_m3: 500.0,
+        }
+    }
+}
 
 fn failed(failure: Failure) -> Judgement {
     Judgement {
@@ -138,8 +158,19 @@ fn failed(failure: Failure) -> Judgement {
     }
 }
 
-/// Judges `grasp` (world frame) against `scene` for `gripper`.
+/// Judges `grasp` (world frame) against `scene` for `gripper`, with the
+/// default [`Physics`].
 pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement {
+    judge_with(scene, grasp, gripper, &Physics::default())
+}
+
+/// [`judge`] with the pads and the lift modelled by `physics`.
+pub fn judge_with(
+    scene: &Scene,
+    grasp: &Grasp,
+    gripper: &GripperConfig,
+    physics: &Physics,
+) -> Judgement {
     let pose = grasp.world_from_tcp();
     let r = pose.rotation;
     let (x, y, z) = (r * Vector3::x(), r * Vector3::y(), r * Vector3::z());
@@ -185,10 +216,10 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
 
     // 2. Closing: each pad moves towards the centre until it meets a surface.
     // The pad is flat and slightly compliant: every pad point within
-    // PAD_COMPLIANCE_M of the first touch is in contact, and the contact
+    // `pad_compliance_m` of the first touch is in contact, and the contact
     // normal may be any normal of that patch — at an edge, the face normal
     // best aligned with the closing axis (the edge's normal cone).
-    // Each pad's patch: every pad point within PAD_COMPLIANCE_M of its
+    // Each pad's patch: every pad point within `pad_compliance_m` of its
     // first touch.
     let contact = |side: f64| -> Vec<super::Hit> {
         let dir = -x * side;
@@ -205,7 +236,7 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
             }
         }
         let first = hits.iter().map(|h| h.t).fold(f64::INFINITY, f64::min);
-        hits.retain(|h| h.t <= first + PAD_COMPLIANCE_M);
+        hits.retain(|h| h.t <= first + physics.pad_compliance_m);
         hits
     };
     let (p1, p2) = (contact(-1.0), contact(1.0));
@@ -250,11 +281,12 @@ pub fn judge(scene: &Scene, grasp: &Grasp, gripper: &GripperConfig) -> Judgement
     let mid = c1 + (c2 - c1) / 2.0;
     let line = (c2 - c1).normalize();
     if let Some((volume, com)) = scene.mass_properties_at(&mid, 0.01) {
-        let weight = DENSITY_KG_M3 * volume * 9.81;
+        let weight = physics.density_kg_m3 * volume * 9.81;
         let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
+        let grip = physics.grip_force_n;
         min_mu = min_mu
-            .max(weight / (2.0 * GRIP_FORCE_N))
-            .max(torque / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M));
+            .max(weight / (2.0 * grip))
+            .max(torque / (2.0 * grip * physics.torsion_radius_m));
     }
     let mu_grid = MU_GRID.iter().copied().find(|m| min_mu <= *m + 1e-12);
     Judgement {
@@ -325,13 +357,73 @@ mod tests {
         assert_eq!(j.failure, None, "{j:?}");
         // Square contacts: the weight (0.36 kg) needs friction, and a little
         // torque: the pads cover x ∈ [−0.03, 0.005], 1.25 cm off the centre.
-        let weight = 0.06 * 0.06 * 0.2 * DENSITY_KG_M3 * 9.81;
-        let torque = weight * 0.0125 / (2.0 * GRIP_FORCE_N * TORSION_RADIUS_M);
-        assert!(torque > weight / (2.0 * GRIP_FORCE_N));
+        let p = Physics::default();
+        let weight = 0.06 * 0.06 * 0.2 * p.density_kg_m3 * 9.81;
+        let torque = weight * 0.0125 / (2.0 * p.grip_force_n * p.torsion_radius_m);
+        assert!(torque > weight / (2.0 * p.grip_force_n));
         assert!((j.min_mu - torque).abs() < 1e-6, "{j:?}");
         assert_eq!(j.mu_grid, Some(0.2));
         assert!((j.contact_width_m - 0.06).abs() < 1e-9);
         assert!(j.holds_at(0.5));
+    }
+
+    #[test]
+    fn a_weaker_grip_needs_more_friction_in_proportion() {
+        // The centred box grasp above is torque-bound: μ scales as 1 / grip.
+        let g = grasp([-0.015, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.08);
+        let strong = judge(&box_scene(), &g, &gripper());
+        let weak = judge_with(
+            &box_scene(),
+            &g,
+            &gripper(),
+            &Physics {
+                grip_force_n: 20.0,
+                ..Physics::default()
+            },
+        );
+        assert!(
+            (weak.min_mu - 2.0 * strong.min_mu).abs() < 1e-9,
+            "{weak:?} vs {strong:?}"
+        );
+        assert!(strong.holds_at(0.5) && !weak.holds_at(strong.min_mu));
+    }
+
+    /// A 5 cm box turned 30° about z, and a grasp closing along world y.
+    fn turned_box_grasp() -> (Scene, Grasp) {
+        let scene = Scene::tabletop(
+            Shape::Box {
+                x: 0.05,
+                y: 0.05,
+                z: 0.2,
+            },
+            30f64.to_radians(),
+        );
+        let g = grasp([-0.02, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.10);
+        (scene, g)
+    }
+
+    #[test]
+    fn stiffer_pads_touch_less_of_a_slanted_face() {
+        // The box turned 30° of `slanted_faces_need_more_friction`: with no
+        // give a pad touches only the first corner it meets, with more give
+        // more of the face; more contact never needs more friction.
+        let (scene, g) = turned_box_grasp();
+        let with = |mm: f64| {
+            judge_with(
+                &scene,
+                &g,
+                &gripper(),
+                &Physics {
+                    pad_compliance_m: mm / 1000.0,
+                    ..Physics::default()
+                },
+            )
+        };
+        let (stiff, default, soft) = (with(0.5), with(2.0), with(5.0));
+        assert_eq!(default, judge(&scene, &g, &gripper()));
+        assert!(stiff.min_mu >= default.min_mu, "{stiff:?} vs {default:?}");
+        assert!(default.min_mu >= soft.min_mu, "{default:?} vs {soft:?}");
+        assert!(stiff.min_mu > soft.min_mu, "{stiff:?} vs {soft:?}");
     }
 
     #[test]
@@ -385,15 +477,7 @@ mod tests {
     fn slanted_faces_need_more_friction() {
         // A box turned 30° about z, closed along world y: contacts on faces
         // at 30° to the closing line need μ ≥ tan 30° ≈ 0.58.
-        let scene = Scene::tabletop(
-            Shape::Box {
-                x: 0.05,
-                y: 0.05,
-                z: 0.2,
-            },
-            30f64.to_radians(),
-        );
-        let g = grasp([-0.02, 0.0, 0.1], Vector3::y(), Vector3::x(), 0.10);
+        let (scene, g) = turned_box_grasp();
         let j = judge(&scene, &g, &gripper());
         assert!(
             j.failure.is_none() || j.failure == Some(Failure::Slips),

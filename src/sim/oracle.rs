@@ -14,7 +14,7 @@
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 
-use super::judge::judge;
+use super::judge::{judge_with, Physics};
 use super::Scene;
 use crate::planner::approach::footprint_rectangle;
 use crate::planner::config::GripperConfig;
@@ -141,8 +141,8 @@ fn moved(grasp: &Grasp, d: Vector3<f64>) -> Grasp {
     }
 }
 
-/// The first of the oracle's grasps that holds at friction `mu`, as
-/// placed and moved `margin_m` either way along its closing axis and
+/// The first of the oracle's grasps that holds at friction `mu` under
+/// `physics`, as placed and moved `margin_m` either way along its closing axis and
 /// along its pads' span (0: as placed only). An arm error is not drawn:
 /// an oracle that chose after the draw would know it.
 pub fn first_holding(
@@ -151,8 +151,9 @@ pub fn first_holding(
     table_clearance_m: f64,
     mu: f64,
     margin_m: f64,
+    physics: &Physics,
 ) -> Option<Grasp> {
-    let holds = |g: &Grasp| judge(scene, g, gripper).holds_at(mu);
+    let holds = |g: &Grasp| judge_with(scene, g, gripper, physics).holds_at(mu);
     candidates(scene, gripper, table_clearance_m)
         .into_iter()
         .find(|g| {
@@ -177,7 +178,14 @@ mod tests {
 
     fn first(shape: Shape, margin_m: f64) -> Option<Grasp> {
         let scene = Scene::tabletop_at(&shape, [0.4, 0.0], 0.3);
-        first_holding(&scene, &GripperConfig::default(), 0.002, 0.5, margin_m)
+        first_holding(
+            &scene,
+            &GripperConfig::default(),
+            0.002,
+            0.5,
+            margin_m,
+            &Physics::default(),
+        )
     }
 
     #[test]
