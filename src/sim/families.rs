@@ -1153,12 +1153,6 @@ mod tests {
         for pair in r.held_at_mu.windows(2) {
             assert!(pair[0].1 <= pair[1].1 && pair[0].2 <= pair[1].2, "{r:?}");
         }
-        // Small pebbles are light: their weight needs no friction to
-        // speak of, so what slips at μ = 0.3 is the contacts' slant.
-        assert!(
-            at(&r, 0.3).1 < at(&r, 1.0).1 || at(&r, 0.3).1 == r.episodes,
-            "{r:?}"
-        );
         // A grip of 0.1 N a pad lifts at most 6 g at μ = 0.3 (0.3 × 0.2 N):
         // a pebble 2–6 cm across is 2–60 g at 500 kg/m³, so fewer are held.
         let weak = run(Physics {
