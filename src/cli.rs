@@ -446,48 +446,55 @@ fn run_arm_bench(
     Ok(())
 }
 
-/// `--execution-error MM,DEG`: two finite, non-negative numbers, at most
-/// 50 mm and 30° (beyond that no grasp is meant to survive).
-fn parse_execution_error(s: &str) -> Result<crate::sim::judge::ExecutionError, String> {
+/// `A,B` (as `form` names them, e.g. `MM,DEG`): two numbers, each within
+/// its inclusive range `(name, lo, hi)`, or an error naming the form or
+/// the limits.
+fn two_numbers(
+    s: &str,
+    form: &str,
+    a: (&str, f64, f64),
+    b: (&str, f64, f64),
+) -> Result<(f64, f64), String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| format!("{s:?} is not MM,DEG (two numbers)"))?;
+        .map_err(|_| format!("{s:?} is not {form} (two numbers)"))?;
     match v[..] {
-        [mm, deg] if (0.0..=50.0).contains(&mm) && (0.0..=30.0).contains(&deg) => {
-            Ok(crate::sim::judge::ExecutionError {
-                position_m: mm / 1000.0,
-                angle_rad: deg.to_radians(),
-            })
-        }
-        [_, _] => Err(format!("{s:?}: MM must be in 0..=50 and DEG in 0..=30")),
-        _ => Err(format!("{s:?} is not MM,DEG (two numbers)")),
+        [x, y] if (a.1..=a.2).contains(&x) && (b.1..=b.2).contains(&y) => Ok((x, y)),
+        [_, _] => Err(format!(
+            "{s:?}: {} must be in {}..={} and {} in {}..={}",
+            a.0, a.1, a.2, b.0, b.1, b.2
+        )),
+        _ => Err(format!("{s:?} is not {form} (two numbers)")),
     }
+}
+
+/// `--execution-error MM,DEG`: two finite, non-negative numbers, at most
+/// 50 mm and 30° (beyond that no grasp is meant to survive).
+fn parse_execution_error(s: &str) -> Result<crate::sim::judge::ExecutionError, String> {
+    let (mm, deg) = two_numbers(s, "MM,DEG", ("MM", 0.0, 50.0), ("DEG", 0.0, 30.0))?;
+    Ok(crate::sim::judge::ExecutionError {
+        position_m: mm / 1000.0,
+        angle_rad: deg.to_radians(),
+    })
 }
 
 /// `--judge-physics GRIP_N,COMPLIANCE_MM`: a grip force in 1..=1000 N and
 /// a pad compliance in 0..=10 mm; the rest of the judge's physics is the
 /// default.
 fn parse_judge_physics(s: &str) -> Result<crate::sim::judge::Physics, String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("{s:?} is not GRIP_N,COMPLIANCE_MM (two numbers)"))?;
-    match v[..] {
-        [grip, mm] if (1.0..=1000.0).contains(&grip) && (0.0..=10.0).contains(&mm) => {
-            Ok(crate::sim::judge::Physics {
-                grip_force_n: grip,
-                pad_compliance_m: mm / 1000.0,
-                ..Default::default()
-            })
-        }
-        [_, _] => Err(format!(
-            "{s:?}: GRIP_N must be in 1..=1000 and COMPLIANCE_MM in 0..=10"
-        )),
-        _ => Err(format!("{s:?} is not GRIP_N,COMPLIANCE_MM (two numbers)")),
-    }
+    let (grip, mm) = two_numbers(
+        s,
+        "GRIP_N,COMPLIANCE_MM",
+        ("GRIP_N", 1.0, 1000.0),
+        ("COMPLIANCE_MM", 0.0, 10.0),
+    )?;
+    Ok(crate::sim::judge::Physics {
+        grip_force_n: grip,
+        pad_compliance_m: mm / 1000.0,
+        ..Default::default()
+    })
 }
 
 /// `--seeds`: distinct seeds, each the run of one `--seed`.

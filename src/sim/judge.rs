@@ -123,7 +123,7 @@ const GRID: usize = 9;
 /// there to ask whether a result holds under another model of the same
 /// lift (a weaker grip, stiffer or softer pads) — a judge graspd was not
 /// tuned on.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Physics {
     /// The grip force of each pad [N] (a parallel-jaw gripper at a
     /// moderate setting: 40).
