@@ -191,6 +191,20 @@ enum Command {
         /// weaker grip, stiffer pads).
         #[arg(long, value_parser = parse_judge_physics, default_value = "40,2")]
         judge_physics: crate::sim::judge::Physics,
+        /// For `--families`: also play every grasp out with rigid-body
+        /// dynamics (rapier) — approach, close at the grip force, lift
+        /// 15 cm, hold — graspd's and the baseline's alike, at μ = 0.5, and
+        /// print what each lifted beside the judge's verdict. About 100 ms a
+        /// grasp.
+        #[arg(long)]
+        dynamics: bool,
+        /// For `--families`: let each mesh object (pebbles, lobed shapes,
+        /// toys, YCB, lying objects) fall to rest on the table, in the
+        /// rigid-body engine, before the camera looks — as an object
+        /// dropped on a table lies — rather than standing in its generated
+        /// pose, often on a point or an edge.
+        #[arg(long)]
+        at_rest: bool,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
         /// table of graspd / the baseline per family and seed and the sums,
@@ -376,6 +390,8 @@ pub fn main() -> ExitCode {
             config,
             judge_hand,
             judge_physics,
+            dynamics,
+            at_rest,
             seeds,
             json,
         } => match (families, config) {
@@ -388,9 +404,17 @@ pub fn main() -> ExitCode {
                     error: execution_error,
                     judge_hand: judge_hand.as_deref(),
                     physics: judge_physics,
+                    dynamics,
+                    at_rest,
                 },
                 config.as_deref(),
                 json,
+            ),
+            (None, _) if dynamics => Err(
+                "--dynamics: applies with --families; the arm benchmark has no rigid-body check".into(),
+            ),
+            (None, _) if at_rest => Err(
+                "--at-rest: applies with --families; the arm benchmark's objects stand on flat bases".into(),
             ),
             (None, _) if judge_physics != crate::sim::judge::Physics::default() => Err(
                 "--judge-physics: applies with --families; the arm benchmark judges with the default physics"
@@ -545,6 +569,8 @@ struct Conditions<'a> {
     error: crate::sim::judge::ExecutionError,
     judge_hand: Option<&'a Path>,
     physics: crate::sim::judge::Physics,
+    dynamics: bool,
+    at_rest: bool,
 }
 
 fn run_families(
@@ -560,6 +586,8 @@ fn run_families(
         error,
         judge_hand,
         physics,
+        dynamics,
+        at_rest,
     } = conditions;
     let config = load_config(config)?;
     let hand = match judge_hand {
@@ -595,6 +623,8 @@ fn run_families(
                     error,
                     hand: hand.as_ref(),
                     physics,
+                    dynamics,
+                    at_rest,
                 },
             )
         })
@@ -628,6 +658,13 @@ fn print_families(rows: &[crate::sim::families::FamilyRow], json: bool) -> Resul
         print!("{}", crate::sim::families::approach_table(rows));
         println!("\nHeld within two views / the baseline's, at other friction coefficients:\n");
         print!("{}", crate::sim::families::mu_table(rows));
+        let lifted = crate::sim::families::lifted_table(rows);
+        if !lifted.is_empty() {
+            println!(
+                "\nThe rigid-body check (lift 15 cm at μ = 0.5), graspd beside the baseline:\n"
+            );
+            print!("{lifted}");
+        }
         println!();
         for r in rows {
             for (why, n) in &r.failures {

@@ -1085,3 +1085,55 @@ fn sim_bench_judges_under_the_physics_it_is_given() {
         "{err}"
     );
 }
+
+/// `--dynamics` plays graspd's and the baseline's grasps out in the
+/// rigid-body check: small blocks are lifted by both, as the judge says,
+/// and the counts are left out of the JSON when the check was not asked for.
+#[test]
+fn sim_bench_plays_the_grasps_out_with_dynamics_when_asked() {
+    let base = ["--families", "blocks", "--poses", "4", "--seed", "5"];
+    let plain = sim_bench_json(&base)[0].clone();
+    assert!(plain["lifted"].is_null(), "{plain}");
+    let row = sim_bench_json(&[&base[..], &["--dynamics"]].concat())[0].clone();
+    let l = &row["lifted"];
+    let n = |f: &str| l[f].as_u64().unwrap();
+    assert_eq!(
+        (n("graspd"), n("baseline"), n("unstable")),
+        (4, 4, 0),
+        "{row}"
+    );
+    assert_eq!((n("played"), n("agree_with_judge")), (8, 8), "{row}");
+    assert_eq!(row["held_2"].as_u64(), Some(4), "{row}");
+    let (ok, _, err) = graspd(&["sim-bench", "--dynamics"]);
+    assert!(
+        !ok && err.contains("--dynamics: applies with --families"),
+        "{err}"
+    );
+}
+
+/// `--at-rest` lets generated pebbles fall onto a face before the camera
+/// looks: in the rigid-body check none is then left out as not at rest,
+/// where most of them are as generated.
+#[test]
+fn sim_bench_lets_objects_come_to_rest_when_asked() {
+    let base = [
+        "--families",
+        "pebbles",
+        "--poses",
+        "6",
+        "--seed",
+        "5",
+        "--dynamics",
+    ];
+    let unstable = |extra: &[&str]| {
+        let row = sim_bench_json(&[&base[..], extra].concat())[0].clone();
+        row["lifted"]["unstable"].as_u64().unwrap()
+    };
+    assert!(unstable(&[]) >= 3);
+    assert_eq!(unstable(&["--at-rest"]), 0);
+    let (ok, _, err) = graspd(&["sim-bench", "--at-rest"]);
+    assert!(
+        !ok && err.contains("--at-rest: applies with --families"),
+        "{err}"
+    );
+}

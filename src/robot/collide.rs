@@ -2,7 +2,9 @@
 //! URDF collision shapes (convex hulls of meshes, primitives as given) and
 //! the gripper as boxes, posed by forward kinematics along each move, against
 //! the table plane and the points of the scene. This file is the only place
-//! parry and its glam types are seen: [`to_pose`] and [`to_vector`] convert.
+//! parry's glam types are converted: [`to_pose`], [`from_pose`],
+//! [`to_vector`] and [`from_vector`] (the simulator's rapier, built on the same parry, uses
+//! them too).
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::BoundingVolume;
@@ -12,7 +14,8 @@ use parry3d_f64::shape::SharedShape;
 use super::motion::Move;
 use super::{Chain, Geometry, IkOptions, Motion};
 
-fn to_pose(t: &Isometry3<f64>) -> Pose {
+/// nalgebra's isometry as parry's (and rapier's) pose.
+pub fn to_pose(t: &Isometry3<f64>) -> Pose {
     let v = t.translation.vector;
     let q = t.rotation.quaternion();
     Pose::from_parts(
@@ -21,8 +24,23 @@ fn to_pose(t: &Isometry3<f64>) -> Pose {
     )
 }
 
-fn to_vector(p: &Point3<f64>) -> Vector {
+/// A nalgebra point as parry's vector.
+pub fn to_vector(p: &Point3<f64>) -> Vector {
     Vector::new(p.x, p.y, p.z)
+}
+
+/// parry's (and rapier's) pose as nalgebra's isometry.
+pub fn from_pose(p: &Pose) -> Isometry3<f64> {
+    let (q, v) = (p.rotation, p.translation);
+    Isometry3::from_parts(
+        Translation3::new(v.x, v.y, v.z),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
+    )
+}
+
+/// parry's vector as a nalgebra point.
+pub fn from_vector(v: Vector) -> Point3<f64> {
+    Point3::new(v.x, v.y, v.z)
 }
 
 /// What a part of the arm is, for the checks it takes.

@@ -15,6 +15,7 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use super::bench::count;
+use super::dynamics;
 use super::judge::{judge_with, ExecutionError, Failure, Judgement, Physics};
 use super::mesh::Mesh;
 use super::oracle;
@@ -72,6 +73,39 @@ pub struct FamilyRow {
     /// within two views, the baseline). The μ = 0.5 entry is `held_2` and
     /// `baseline_held`.
     pub held_at_mu: Vec<(f64, usize, usize)>,
+    /// The rigid-body check ([`dynamics::lift`] at μ = 0.5), when asked
+    /// for ([`Execution::dynamics`]).
+    pub lifted: Option<Lifted>,
+}
+
+/// One family's episodes played out in the rigid-body check: graspd's
+/// grasp (the last view's) and the baseline's, each lifted 15 cm.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Lifted {
+    pub graspd: usize,
+    pub baseline: usize,
+    /// Episodes one of the two lifted and the other did not.
+    pub only_graspd: usize,
+    pub only_baseline: usize,
+    /// Grasps played out (graspd's and the baseline's) …
+    pub played: usize,
+    /// … and those on which the check and the judge (at μ = 0.5) agree.
+    pub agree_with_judge: usize,
+    /// Episodes left out: the object did not rest where the scene put it
+    /// ([`dynamics::LiftFailure::Unstable`]).
+    pub unstable: usize,
+}
+
+impl Lifted {
+    fn add(&mut self, o: &Self) {
+        self.graspd += o.graspd;
+        self.baseline += o.baseline;
+        self.only_graspd += o.only_graspd;
+        self.only_baseline += o.only_baseline;
+        self.played += o.played;
+        self.agree_with_judge += o.agree_with_judge;
+        self.unstable += o.unstable;
+    }
 }
 
 /// The friction coefficients `held_at_mu` counts at: whether a lead over
@@ -90,6 +124,14 @@ pub struct Execution<'a> {
     pub hand: Option<&'a GripperConfig>,
     /// The judge's model of the pads and the lift.
     pub physics: Physics,
+    /// Also play every grasp out in the rigid-body check
+    /// ([`dynamics::lift`], with `physics`' grip and density).
+    pub dynamics: bool,
+    /// Let each mesh object fall to rest ([`dynamics::settle`]) before the
+    /// camera looks, as an object dropped on a table lies: the generated
+    /// poses of pebbles, toys and lying objects are often on a point or an
+    /// edge.
+    pub at_rest: bool,
 }
 
 /// The kinds of frame a grasp comes from, as [`approach_kind`] names them.
@@ -591,6 +633,8 @@ pub fn run(
         error,
         hand,
         physics,
+        dynamics,
+        at_rest,
     } = *execution;
     let actual = hand.unwrap_or(&config.gripper);
     let judge = |scene: &Scene, g: &Grasp| judge_with(scene, g, actual, &physics);
@@ -621,14 +665,21 @@ pub fn run(
             plan_ms_mean: 0.0,
             by_approach: Vec::new(),
             held_at_mu: MU_SWEEP.iter().map(|&mu| (mu, 0, 0)).collect(),
+            lifted: dynamics.then(Lifted::default),
         };
         let (mut plan_ms, mut views) = (0.0, 0usize);
         for k in 0..episodes {
             let (shape, label) = object(family, k, &mut rng, &ycb)?;
             let xy = [uniform(&mut rng, 0.3, 0.5), uniform(&mut rng, -0.2, 0.2)];
             let yaw = rng.unit() * std::f64::consts::TAU;
-            let scene = Scene::tabletop_at(&shape, xy, yaw);
-            let target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
+            let mut scene = Scene::tabletop_at(&shape, xy, yaw);
+            let mut target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
+            if at_rest {
+                scene = dynamics::settle(&scene, &physics);
+                if let Some((_, com)) = scene.mass_properties() {
+                    target = Point3::new(com.x, com.y, scene.objects_height() / 2.0);
+                }
+            }
             let distance = uniform(&mut rng, 0.45, 0.9);
             let elevation = uniform(&mut rng, 25.0, 80.0).to_radians();
             let azimuth = rng.unit() * std::f64::consts::TAU;
@@ -655,10 +706,14 @@ pub fn run(
             let mut baseline = false;
             // The two judgements the friction sweep reads.
             let (mut naive, mut ours): (Option<Judgement>, Option<Judgement>) = (None, None);
+            // The grasps as executed, for the rigid-body check.
+            let (mut naive_executed, mut ours_executed): (Option<Grasp>, Option<Grasp>) =
+                (None, None);
             if let Some(g) = naive_grasp(&first, &pose, config) {
                 let g = error.apply(&g, &mut arm.clone());
                 let jn = judge(&scene, &g);
                 naive = Some(jn);
+                naive_executed = Some(g.clone());
                 if jn.holds_at(0.5) {
                     row.baseline_held += 1;
                     baseline = true;
@@ -683,8 +738,10 @@ pub fn run(
                         alternatives,
                     } => {
                         row.grasped += 1;
-                        let j = judge(&scene, &error.apply(grasp, &mut arm.clone()));
+                        let executed = error.apply(grasp, &mut arm.clone());
+                        let j = judge(&scene, &executed);
                         ours = Some(j);
+                        ours_executed = Some(executed);
                         let kind = approach_kind(&grasp.approach);
                         tally(&mut row.by_approach, kind, 1, j.holds_at(0.5) as usize);
                         if j.holds_at(0.5) {
@@ -765,6 +822,40 @@ pub fn run(
                     }
                 }
                 break;
+            }
+            if let Some(l) = &mut row.lifted {
+                let play = |g: &Option<Grasp>| {
+                    g.as_ref()
+                        .map(|g| dynamics::lift(&scene, g, actual, &physics, 0.5))
+                };
+                let (a, b) = (play(&ours_executed), play(&naive_executed));
+                let unstable = |r: &Option<dynamics::Lift>| {
+                    r.is_some_and(|r| r.failure == Some(dynamics::LiftFailure::Unstable))
+                };
+                if unstable(&a) || unstable(&b) {
+                    l.unstable += 1;
+                } else {
+                    for (r, j) in [(&a, &ours), (&b, &naive)] {
+                        if let Some(r) = r {
+                            l.played += 1;
+                            let held = j.is_some_and(|j| j.holds_at(0.5));
+                            l.agree_with_judge += usize::from(held == r.lifted());
+                        }
+                    }
+                    let (a, b) = (a.is_some_and(|r| r.lifted()), b.is_some_and(|r| r.lifted()));
+                    l.graspd += usize::from(a);
+                    l.baseline += usize::from(b);
+                    l.only_graspd += usize::from(a && !b);
+                    l.only_baseline += usize::from(b && !a);
+                    if a != b && std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
+                        eprintln!(
+                            "{family} #{k} {label}: the rigid-body check lifted {} (graspd's {:?}, the baseline's {:?})",
+                            if a { "graspd's only" } else { "the baseline's only" },
+                            ours_executed.as_ref().map(|g| &g.approach),
+                            naive_executed.as_ref().map(|g| &g.approach),
+                        );
+                    }
+                }
             }
             for (mu, held, baseline_held) in &mut row.held_at_mu {
                 *held += usize::from(ours.is_some_and(|j| j.holds_at(*mu)));
@@ -933,6 +1024,9 @@ pub fn merge(runs: &[Vec<FamilyRow>]) -> Vec<FamilyRow> {
             sum.1 += add.1;
             sum.2 += add.2;
         }
+        if let (Some(sum), Some(add)) = (&mut m.lifted, &r.lifted) {
+            sum.add(add);
+        }
     }
     out
 }
@@ -962,6 +1056,42 @@ pub fn mu_table(rows: &[FamilyRow]) -> String {
         s += &format!(" {held} / {baseline} |");
     }
     s.push('\n');
+    s
+}
+
+/// The rigid-body check per family: lifted by graspd and by the
+/// baseline, the episodes only one lifted, and how often the check agrees
+/// with the judge; empty when the check was not run.
+pub fn lifted_table(rows: &[FamilyRow]) -> String {
+    if rows.iter().all(|r| r.lifted.is_none()) {
+        return String::new();
+    }
+    let mut s = String::from(
+        "| family | graspd lifted | baseline lifted | only graspd | only baseline | sign test p | agrees with the judge | left out: not at rest |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut all = Lifted::default();
+    let line = |name: &str, l: &Lifted, n: usize| {
+        let n = n - l.unstable;
+        format!(
+            "| {name} | {} / {n} | {} / {n} | {} | {} | {:.2} | {} / {} | {} |\n",
+            l.graspd,
+            l.baseline,
+            l.only_graspd,
+            l.only_baseline,
+            sign_test_p(l.only_graspd, l.only_baseline),
+            l.agree_with_judge,
+            l.played,
+            l.unstable
+        )
+    };
+    let mut episodes = 0;
+    for r in rows {
+        let Some(l) = &r.lifted else { continue };
+        s += &line(&r.family, l, r.episodes);
+        all.add(l);
+        episodes += r.episodes;
+    }
+    s += &line("**all**", &all, episodes);
     s
 }
 

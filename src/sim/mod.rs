@@ -7,6 +7,7 @@
 
 pub mod bench;
 mod camera;
+pub mod dynamics;
 pub mod episode;
 pub mod families;
 pub mod judge;
