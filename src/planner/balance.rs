@@ -608,11 +608,37 @@ fn pad_checks(
     }
     let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
     let tilt_rad = contact_tilt(hand, pads, table, config).unwrap_or(0.0);
-    if tilt_rad > a.max_contact_tilt_rad {
+    // On the table's clearance the pads cannot go lower to meet the
+    // widest line: the stricter limit, where the side under the pads spans
+    // enough height for the estimate's ±1 cm fit (on a disc a centimetre
+    // thick the fit takes in its top edge and reads a vertical side as
+    // slanted).
+    let (lo, hi) = pads
+        .sides
+        .iter()
+        .flatten()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.2), hi.max(p.2))
+        });
+    let on_table = hi - lo >= STRICT_TILT_SPAN_M
+        && obstacles.table.is_some_and(|t| {
+            lowest_over(t, &swept_hand(hand, config), obstacles)
+                < config.collision.table_clearance_m + a.table_margin_m + 1e-3
+        });
+    let limit = if on_table {
+        a.max_contact_tilt_at_table_rad
+    } else {
+        a.max_contact_tilt_rad
+    };
+    if tilt_rad > limit {
         return (Verdict::ContactSlanted { tilt_rad }, tilt_rad);
     }
     (verdict, tilt_rad)
 }
+
+/// The least height of side under the pads [m] for
+/// `approach.max_contact_tilt_at_table_rad` to apply.
+const STRICT_TILT_SPAN_M: f64 = 0.015;
 
 /// The points under each pad of a hand (its width along Y, its length
 /// along Z, on each side of the TCP), as (outward offset, y, z) relative to
@@ -1335,6 +1361,41 @@ mod tests {
         assert!(t > 0.7, "{t}");
         // Rejected with the default limit, kept with the check off.
         assert!(t > cfg.approach.max_contact_tilt_rad);
+    }
+
+    /// A side narrowing 1 in 2 up the pads (tilt 0.46 rad, between the two
+    /// limits): refused where the hand sits on the table's clearance and
+    /// cannot reach lower, accepted where the table is far below.
+    #[test]
+    fn a_slanted_contact_is_refused_sooner_where_the_pads_sit_on_the_table() {
+        let cfg = PlannerConfig::default();
+        let a = &cfg.approach;
+        let side = two_sides(|_, z| Some(0.045 - 0.5 * (z + 0.02)));
+        let t = tilt(&side, None, &cfg).unwrap();
+        assert!(
+            t > a.max_contact_tilt_at_table_rad && t < a.max_contact_tilt_rad,
+            "{t}"
+        );
+        let pose = Isometry3::identity();
+        let verdict = |table_z: f64| {
+            let table = Plane {
+                normal: Vector3::z_axis(),
+                offset: table_z,
+            };
+            let obstacles = Obstacles {
+                shadow: None,
+                closing_along_view: 0.0,
+                world_from_object: &pose,
+                table: Some(&table),
+                points: &side,
+            };
+            let pads = Pads::under(&HAND, &side, &cfg);
+            pad_checks(&HAND, Verdict::Accepted, &pads, &obstacles, &cfg).0
+        };
+        // The fingertips (z = −0.02) at the clearance and margin over the table.
+        let on = -0.02 - cfg.collision.table_clearance_m - a.table_margin_m;
+        assert!(matches!(verdict(on), Verdict::ContactSlanted { .. }));
+        assert_eq!(verdict(-0.5), Verdict::Accepted);
     }
 
     #[test]

@@ -517,6 +517,14 @@ pub struct ApproachConfig {
     /// a 2 cm fit), and at 0.4–0.5 it also refused held grasps of lying
     /// bottles (`sim-bench --families all`, seeds 1–3, in docs/planner.md).
     pub max_contact_tilt_rad: f64,
+    /// The largest contact tilt accepted [rad] where the hand sits on the
+    /// table's clearance (its lowest finger corner within 1 mm of
+    /// `collision.table_clearance_m` + `approach.table_margin_m`): there
+    /// the pads cannot reach down to an object's widest line, so a slanted
+    /// contact stays slanted as the pads close. 0.3: lying toys, 1.5–6 cm
+    /// tall lobes gripped on their upper flanks (docs/planner.md, the
+    /// eighteenth round).
+    pub max_contact_tilt_at_table_rad: f64,
     /// Ranking: score per radian of contact tilt.
     pub contact_tilt_weight: f64,
     /// Stage G on the contacts themselves: the points each pad touches
@@ -568,6 +576,7 @@ impl Default for ApproachConfig {
             lever_weight_rad_per_m: 10.0,
             contact_tilt: true,
             max_contact_tilt_rad: 0.6,
+            max_contact_tilt_at_table_rad: 0.3,
             contact_tilt_weight: 0.0,
             contact_depths: true,
             footprint_fallback: true,
@@ -608,6 +617,7 @@ impl ApproachConfig {
             lever_weight_rad_per_m: 0.0,
             contact_tilt: false,
             max_contact_tilt_rad: 0.6,
+            max_contact_tilt_at_table_rad: 0.3,
             contact_tilt_weight: 0.0,
             contact_depths: false,
             footprint_fallback: false,
@@ -820,6 +830,11 @@ impl PlannerConfig {
         positive(
             "approach.max_contact_tilt_rad",
             a.max_contact_tilt_rad,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        positive(
+            "approach.max_contact_tilt_at_table_rad",
+            a.max_contact_tilt_at_table_rad,
             std::f64::consts::FRAC_PI_2,
         )?;
         non_negative("approach.contact_tilt_weight", a.contact_tilt_weight, 100.0)?;

@@ -1326,14 +1326,48 @@ mod tests {
     }
 
     #[test]
+    fn the_stricter_contact_tilt_on_the_table_holds_more_toys_at_rest() {
+        // Teddies at rest lie 1.5–6 cm tall, their lobes gripped on the
+        // upper flanks by pads that cannot go lower than the table's
+        // clearance; the stricter limit there refuses those contacts.
+        let held = |config: &PlannerConfig| {
+            run(
+                &["toys".to_string()],
+                30,
+                95,
+                config,
+                Sensor::Kinect,
+                &Execution {
+                    at_rest: true,
+                    ..Execution::default()
+                },
+            )
+            .unwrap()[0]
+                .held_2
+        };
+        let mut off = PlannerConfig::default();
+        off.approach.max_contact_tilt_at_table_rad = off.approach.max_contact_tilt_rad;
+        let (with, without) = (held(&PlannerConfig::default()), held(&off));
+        assert!(
+            with > without,
+            "{with} held with the limit, {without} without"
+        );
+    }
+
+    #[test]
     fn ranking_by_table_clearance_keeps_more_small_toys_under_arm_error() {
         // Ducks and teddies 4–11 cm, some 2 cm tall: tilted frames put a
         // fingertip corner lowest, and an arm 3 mm / 1.5° off (σ) puts it
         // into the table; ranking by the lowest corner's height prefers
         // the grasps that stay clear.
-        let mut flat = PlannerConfig::default();
+        // The stricter contact-tilt limit on the table's clearance is held
+        // off in both, so that only the table term differs: it refuses
+        // some of the same low grasps the term ranks down.
+        let mut base = PlannerConfig::default();
+        base.approach.max_contact_tilt_at_table_rad = base.approach.max_contact_tilt_rad;
+        let mut flat = base.clone();
         flat.approach.table_weight_rad = 0.0;
-        let with = held_under_arm_error("toys", 40, &PlannerConfig::default());
+        let with = held_under_arm_error("toys", 40, &base);
         let without = held_under_arm_error("toys", 40, &flat);
         assert!(
             with > without,
