@@ -858,7 +858,10 @@ async fn a_robot_at_exactly_its_limit_is_never_refused() {
         at_limit.errors
     );
     let over = load(LIMIT + 1).await.unwrap();
-    assert!(over.ok > 20, "{over:?}");
+    // Only that some were answered: how many depends on the machine's
+    // speed (a loaded CI machine answered 4 in the 1.5 s), and the claim
+    // here is the refusals.
+    assert!(over.ok > 0, "{over:?}");
     // Every answer carried its own request's id and robot.
     assert_eq!(at_limit.mismatched + over.mismatched, 0);
     let refused: u64 = over
