@@ -408,3 +408,74 @@ fn the_footprint_fallback_holds_a_mug_where_every_window_is_blocked() {
     assert!(rescued >= 3, "{rescued} views answered by the fallback");
     assert!(4 * held >= 3 * rescued, "{held} of {rescued} held");
 }
+
+/// The answer after at most two views, as a robot takes them.
+fn within_two_views(view: &graspd::sim::View, config: &PlannerConfig) -> graspd::planner::Plan {
+    let first = plan(&view.cloud, &view.world_from_sensor, config);
+    let Outcome::NextView { next_view } = &first.outcome else {
+        return first;
+    };
+    let Some(p) = next_view
+        .candidates()
+        .find(|p| p.translation.vector.z > 0.1)
+    else {
+        return first;
+    };
+    plan(&camera().render(&view.scene, &p), &p, config)
+}
+
+#[test]
+fn the_footprint_fallback_answers_where_only_a_slanted_contact_is_left() {
+    // A lens-shaped pebble, 36 mm across and 21 mm tall, widest 3 mm over
+    // the table: from above every window's contact reads slanted, as its
+    // flanks are, and from the view's side the fingers would reach into
+    // the table. Where no view would help, the naive planner's hand is
+    // answered with its measured tilt in the reason, not refused by the
+    // limits that pick among windows (`no_grasp` never lifts anything);
+    // with the fallback held to the general limit, those views are
+    // `no_grasp`.
+    let lens = Shape::Profile(vec![
+        (0.0, 0.015),
+        (0.003, 0.018),
+        (0.006, 0.0175),
+        (0.010, 0.015),
+        (0.014, 0.0115),
+        (0.018, 0.007),
+        (0.021, 0.002),
+    ]);
+    let config = PlannerConfig::default();
+    let mut held_to_limit = config.clone();
+    held_to_limit.approach.fallback_max_contact_tilt_rad = config.approach.max_contact_tilt_rad;
+    let mut answered = 0;
+    for azimuth in (0..8).map(|k| f64::from(k) * 45.0) {
+        for elevation in [30.0f64, 50.0, 70.0] {
+            let view = tabletop_view(
+                lens.clone(),
+                0.0,
+                0.6,
+                elevation.to_radians(),
+                azimuth.to_radians(),
+                &camera(),
+            );
+            let with = within_two_views(&view, &config);
+            let Outcome::Grasp { grasp, .. } = &with.outcome else {
+                continue;
+            };
+            let at = format!("az {azimuth}°, {elevation}° above: {}", with.reason);
+            assert_eq!(grasp.approach, "footprint", "{at}");
+            let tilt: f64 = with
+                .reason
+                .split("contact tilt ")
+                .nth(1)
+                .and_then(|r| r.split(' ').next())
+                .and_then(|t| t.parse().ok())
+                .unwrap_or_else(|| panic!("{at}: no contact tilt in the reason"));
+            assert!(tilt > config.approach.max_contact_tilt_rad, "{at}");
+            let before = within_two_views(&view, &held_to_limit);
+            assert_eq!(before.outcome.name(), "no_grasp", "{at}");
+            answered += 1;
+        }
+    }
+    // 16 of 48 views (at 8 elevations), when this was written.
+    assert!(answered >= 3, "{answered} of 24 views answered");
+}

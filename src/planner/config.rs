@@ -543,6 +543,16 @@ pub struct ApproachConfig {
     /// whose windows all fail δ on a round body, is held this way. The
     /// paper asks for a next view.
     pub footprint_fallback: bool,
+    /// The largest contact tilt the footprint fallback is answered with
+    /// [rad]. π/2, none refused: the contact-tilt limits pick among
+    /// windows, and the fallback is the last resort before `no_grasp`,
+    /// where a slanted grasp may still hold and no grasp never does (a
+    /// pebble lying low, its widest line inside the table band stage A
+    /// takes away, reads slanted from above; the naive planner's hand
+    /// holds it). The tilt is in the answer's reason. Before, the general
+    /// limits applied (`max_contact_tilt_at_table_rad` where the pads sit
+    /// on the table's clearance, as the fallback's mostly do).
+    pub fallback_max_contact_tilt_rad: f64,
 }
 
 impl Default for ApproachConfig {
@@ -580,6 +590,7 @@ impl Default for ApproachConfig {
             contact_tilt_weight: 0.0,
             contact_depths: true,
             footprint_fallback: true,
+            fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
         }
     }
 }
@@ -621,6 +632,7 @@ impl ApproachConfig {
             contact_tilt_weight: 0.0,
             contact_depths: false,
             footprint_fallback: false,
+            fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
         }
     }
 }
@@ -838,6 +850,11 @@ impl PlannerConfig {
             std::f64::consts::FRAC_PI_2,
         )?;
         non_negative("approach.contact_tilt_weight", a.contact_tilt_weight, 100.0)?;
+        positive(
+            "approach.fallback_max_contact_tilt_rad",
+            a.fallback_max_contact_tilt_rad,
+            std::f64::consts::FRAC_PI_2,
+        )?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;

@@ -506,8 +506,14 @@ fn footprint_fallback(
         table,
         points: &points,
     };
+    // The last resort before `no_grasp`: its own contact-tilt limit, on
+    // the table's clearance as well.
+    let mut lenient = config.clone();
+    let limit = config.approach.fallback_max_contact_tilt_rad;
+    lenient.approach.max_contact_tilt_rad = limit;
+    lenient.approach.max_contact_tilt_at_table_rad = limit;
     let (hand, verdict, contact_tilt_rad) =
-        balance::place_bare(0.0, 0.0, g.max_opening_m, &f.object, &obstacles, config);
+        balance::place_bare(0.0, 0.0, g.max_opening_m, &f.object, &obstacles, &lenient);
     (verdict == Verdict::Accepted).then_some(Fallback {
         frame: k,
         hand,
