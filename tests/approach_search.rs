@@ -425,15 +425,15 @@ fn within_two_views(view: &graspd::sim::View, config: &PlannerConfig) -> graspd:
 }
 
 #[test]
-fn the_footprint_fallback_answers_where_only_a_slanted_contact_is_left() {
+fn a_low_lens_whose_contacts_read_slanted_is_answered_by_the_fallback() {
     // A lens-shaped pebble, 36 mm across and 21 mm tall, widest 3 mm over
     // the table: from above every window's contact reads slanted, as its
-    // flanks are, and from the view's side the fingers would reach into
-    // the table. Where no view would help, the naive planner's hand is
-    // answered with its measured tilt in the reason, not refused by the
-    // limits that pick among windows (`no_grasp` never lifts anything);
-    // with the fallback held to the general limit, those views are
-    // `no_grasp`.
+    // flanks are over the table's clearance, and from the view's side the
+    // fingers would reach into the table. Another view cannot change that,
+    // so none is asked for; the naive planner's hand is answered, its
+    // measured tilt in the reason, at the height (over the table by the
+    // margin or by the clearance alone) where the contact is less
+    // slanted. Held to the window limit, the fallback answers fewer views.
     let lens = Shape::Profile(vec![
         (0.0, 0.015),
         (0.003, 0.018),
@@ -445,8 +445,9 @@ fn the_footprint_fallback_answers_where_only_a_slanted_contact_is_left() {
     ]);
     let config = PlannerConfig::default();
     let mut held_to_limit = config.clone();
-    held_to_limit.approach.fallback_max_contact_tilt_rad = config.approach.max_contact_tilt_rad;
-    let mut answered = 0;
+    held_to_limit.approach.fallback_max_contact_tilt_rad =
+        config.approach.max_contact_tilt_at_table_rad;
+    let (mut views, mut held, mut answered_when_limited) = (0, 0, 0);
     for azimuth in (0..8).map(|k| f64::from(k) * 45.0) {
         for elevation in [30.0f64, 50.0, 70.0] {
             let view = tabletop_view(
@@ -457,25 +458,23 @@ fn the_footprint_fallback_answers_where_only_a_slanted_contact_is_left() {
                 azimuth.to_radians(),
                 &camera(),
             );
-            let with = within_two_views(&view, &config);
-            let Outcome::Grasp { grasp, .. } = &with.outcome else {
-                continue;
+            views += 1;
+            let first = plan(&view.cloud, &view.world_from_sensor, &config);
+            let at = format!("az {azimuth}°, {elevation}° above: {}", first.reason);
+            let Outcome::Grasp { grasp, .. } = &first.outcome else {
+                panic!("{at}");
             };
-            let at = format!("az {azimuth}°, {elevation}° above: {}", with.reason);
             assert_eq!(grasp.approach, "footprint", "{at}");
-            let tilt: f64 = with
-                .reason
-                .split("contact tilt ")
-                .nth(1)
-                .and_then(|r| r.split(' ').next())
-                .and_then(|t| t.parse().ok())
-                .unwrap_or_else(|| panic!("{at}: no contact tilt in the reason"));
-            assert!(tilt > config.approach.max_contact_tilt_rad, "{at}");
-            let before = within_two_views(&view, &held_to_limit);
-            assert_eq!(before.outcome.name(), "no_grasp", "{at}");
-            answered += 1;
+            assert!(first.reason.contains("contact tilt "), "{at}");
+            held += usize::from(judge(&view.scene, grasp, &config.gripper).holds_at(0.5));
+            let limited = within_two_views(&view, &held_to_limit);
+            answered_when_limited += usize::from(matches!(limited.outcome, Outcome::Grasp { .. }));
         }
     }
-    // 16 of 48 views (at 8 elevations), when this was written.
-    assert!(answered >= 3, "{answered} of 24 views answered");
+    // All 24 held, and none answered when limited, when this was written.
+    assert!(4 * held >= 3 * views, "{held} of {views} held");
+    assert!(
+        answered_when_limited < views / 2,
+        "{answered_when_limited} of {views} answered when limited"
+    );
 }

@@ -506,14 +506,30 @@ fn footprint_fallback(
         table,
         points: &points,
     };
-    // The last resort before `no_grasp`: its own contact-tilt limit, on
-    // the table's clearance as well.
-    let mut lenient = config.clone();
-    let limit = config.approach.fallback_max_contact_tilt_rad;
-    lenient.approach.max_contact_tilt_rad = limit;
-    lenient.approach.max_contact_tilt_at_table_rad = limit;
-    let (hand, verdict, contact_tilt_rad) =
-        balance::place_bare(0.0, 0.0, g.max_opening_m, &f.object, &obstacles, &lenient);
+    let place = |config: &PlannerConfig| {
+        balance::place_bare(0.0, 0.0, g.max_opening_m, &f.object, &obstacles, config)
+    };
+    // The hand as the windows' checks take it (over the table by the
+    // margin, else by the clearance alone) …
+    let (mut hand, mut verdict, mut contact_tilt_rad) = place(config);
+    if verdict != Verdict::Accepted && config.approach.fallback_max_contact_tilt_rad > 0.0 {
+        // … else, the last resort before `no_grasp`, with its own
+        // contact-tilt limit: at both heights, the less slanted.
+        let mut lenient = config.clone();
+        let limit = config.approach.fallback_max_contact_tilt_rad;
+        lenient.approach.max_contact_tilt_rad = limit;
+        lenient.approach.max_contact_tilt_at_table_rad = limit;
+        let high = place(&lenient);
+        lenient.approach.table_margin_m = 0.0;
+        let low = place(&lenient);
+        let best = [high, low]
+            .into_iter()
+            .filter(|(_, v, _)| *v == Verdict::Accepted)
+            .min_by(|a, b| a.2.total_cmp(&b.2));
+        if let Some(b) = best {
+            (hand, verdict, contact_tilt_rad) = b;
+        }
+    }
     (verdict == Verdict::Accepted).then_some(Fallback {
         frame: k,
         hand,
@@ -753,27 +769,43 @@ fn no_grasp_answer(
 ) -> (Outcome, String) {
     let f = &s.frames[0];
     fill_window_counts(d, f);
-    let blocked = s.frames.iter().any(|f| {
-        f.evaluated
-            .iter()
-            .any(|e| matches!(e.verdict, Verdict::Table { .. } | Verdict::Cloud { .. }))
+    // A window that passed every check up to the hand's and was then
+    // blocked, or, in a frame from above, whose contact then read slanted:
+    // from above a low object's flanks are seen whole, from the side the
+    // slant may be the view's.
+    let from_above = |f: &FrameSearch| {
+        table.is_some_and(|t| {
+            (f.candidate.frame.world_from_object.rotation * Vector3::z()).dot(&t.normal) > 0.99
+        })
+    };
+    let seen_well = s.frames.iter().any(|f| {
+        f.evaluated.iter().any(|e| match e.verdict {
+            Verdict::Table { .. } | Verdict::Cloud { .. } => true,
+            Verdict::ContactSlanted { .. } => from_above(f),
+            _ => false,
+        })
     });
     let objects_note = if objects > 1 {
         format!(" ({objects} candidate objects tried)")
     } else {
         String::new()
     };
-    if blocked && s.frames.len() > 1 {
+    if seen_well && s.frames.len() > 1 {
         // Some window had parallel sides at one depth and fingers long
-        // enough, and was blocked: the geometry was seen well enough, so
-        // another view of it cannot help.
-        let (table, cloud) = s
-            .frames
-            .iter()
-            .fold((0, 0), |(t, c), f| (t + f.counts.table, c + f.counts.cloud));
+        // enough, and was blocked or met a slanted contact: the geometry
+        // was seen well enough, so another view of it cannot help (a lens
+        // lying low reads slanted from every side).
+        let (table, cloud, slanted) = s.frames.iter().fold((0, 0, 0), |(t, c, sl), f| {
+            (
+                t + f.counts.table,
+                c + f.counts.cloud,
+                sl + f.counts.contact_slanted,
+            )
+        });
         let reason = format!(
-            "every window whose sides would hold is blocked: {table} into the table, {cloud} through \
-             other points, over {} frames{objects_note} ({})",
+            "every window whose sides would hold is blocked or meets a slanted contact: {table} into \
+             the table, {cloud} through other points, {slanted} slanted, over {} frames{objects_note} \
+             ({})",
             s.frames.len(),
             frame_failures(s)
         );
