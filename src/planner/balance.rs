@@ -613,24 +613,26 @@ fn pad_checks(
     // enough height for the estimate's ±1 cm fit (on a disc a centimetre
     // thick the fit takes in its top edge and reads a vertical side as
     // slanted).
-    let (lo, hi) = pads
-        .sides
-        .iter()
-        .flatten()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.2), hi.max(p.2))
-        });
-    let on_table = hi - lo >= STRICT_TILT_SPAN_M
-        && obstacles.table.is_some_and(|t| {
-            lowest_over(t, &swept_hand(hand, config), obstacles)
-                < config.collision.table_clearance_m + a.table_margin_m + 1e-3
-        });
-    let limit = if on_table {
-        a.max_contact_tilt_at_table_rad
-    } else {
-        a.max_contact_tilt_rad
+    // Only a tilt over the stricter limit asks where the hand is, so the
+    // swept hand is not built for every accepted window.
+    let on_table = || {
+        let (lo, hi) = pads
+            .sides
+            .iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.2), hi.max(p.2))
+            });
+        hi - lo >= STRICT_TILT_SPAN_M
+            && obstacles.table.is_some_and(|t| {
+                lowest_over(t, &swept_hand(hand, config), obstacles)
+                    < config.collision.table_clearance_m + a.table_margin_m + 1e-3
+            })
     };
-    if tilt_rad > limit {
+    let (strict, general) = (a.max_contact_tilt_at_table_rad, a.max_contact_tilt_rad);
+    let refused =
+        tilt_rad > strict.min(general) && tilt_rad > if on_table() { strict } else { general };
+    if refused {
         return (Verdict::ContactSlanted { tilt_rad }, tilt_rad);
     }
     (verdict, tilt_rad)
