@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use super::bench::count;
 use super::dynamics;
-use super::judge::{judge_with, ExecutionError, Failure, Judgement, Physics};
+use super::judge::{judge_with, Bound, ExecutionError, Failure, Judgement, Physics};
 use super::mesh::Mesh;
 use super::oracle;
 use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
@@ -755,12 +755,13 @@ pub fn run(
                                 dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                                 let hand = grasp.world_from_tcp().rotation;
                                 eprintln!(
-                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (score {:.3}, min μ {:.2}, contacts {:.3} m apart, opening {:.3} m, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
+                                    "{family} #{k} {label} at {xy:.3?}: yaw {:.0}° el {:.0}° d {distance:.2} az {:.0}°, view {view}: {why} (score {:.3}, min μ {:.2} by {}, contacts {:.3} m apart, opening {:.3} m, grasp at {:.3?}, closing {:.2?}, approach {:.2?}); object extent {:?}; {}",
                                     yaw.to_degrees(),
                                     elevation.to_degrees(),
                                     azimuth.to_degrees(),
                                     grasp.score,
                                     j.min_mu,
+                                    j.bound.map_or("-", Bound::as_str),
                                     j.contact_width_m,
                                     grasp.opening_m,
                                     Vector3::from(grasp.position) - target.coords,

@@ -66,6 +66,33 @@ pub struct Judgement {
     pub failure: Option<Failure>,
     /// Distance between the two contacts along the closing axis [m].
     pub contact_width_m: f64,
+    /// Which requirement sets `min_mu` (`None` on failure before friction).
+    pub bound: Option<Bound>,
+}
+
+/// The requirement that sets a judgement's least μ: each is a lower bound
+/// and the judge takes the largest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Bound {
+    /// Force closure: the line between the contacts inside both cones.
+    Cone,
+    /// The weight carried by the pads' friction (2 μ F ≥ m g).
+    Weight,
+    /// Gravity's torque about the contact line carried by the pads'
+    /// torsional friction (2 μ F r ≥ τ).
+    Torque,
+}
+
+impl Bound {
+    /// In a word.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Cone => "cone",
+            Self::Weight => "weight",
+            Self::Torque => "torque",
+        }
+    }
 }
 
 impl Judgement {
@@ -155,6 +182,7 @@ fn failed(failure: Failure) -> Judgement {
         mu_grid: None,
         failure: Some(failure),
         contact_width_m: 0.0,
+        bound: None,
     }
 }
 
@@ -275,6 +303,7 @@ pub fn judge_with(
     if !best.is_finite() || best >= std::f64::consts::FRAC_PI_2 {
         min_mu = f64::INFINITY;
     }
+    let mut bound = Bound::Cone;
     // Lifting: the pads' friction carries the weight (2 μ F ≥ m g), and the
     // pads' torsional friction carries gravity's torque about the contact
     // line, from gripping away from the centre of mass (2 μ F r ≥ τ).
@@ -284,9 +313,18 @@ pub fn judge_with(
         let weight = physics.density_kg_m3 * volume * 9.81;
         let torque = weight * (com - mid).cross(&-Vector3::z()).dot(&line).abs();
         let grip = physics.grip_force_n;
-        min_mu = min_mu
-            .max(weight / (2.0 * grip))
-            .max(torque / (2.0 * grip * physics.torsion_radius_m));
+        for (need, which) in [
+            (weight / (2.0 * grip), Bound::Weight),
+            (
+                torque / (2.0 * grip * physics.torsion_radius_m),
+                Bound::Torque,
+            ),
+        ] {
+            if need > min_mu {
+                min_mu = need;
+                bound = which;
+            }
+        }
     }
     let mu_grid = MU_GRID.iter().copied().find(|m| min_mu <= *m + 1e-12);
     Judgement {
@@ -298,6 +336,7 @@ pub fn judge_with(
             None
         },
         contact_width_m: width,
+        bound: Some(bound),
     }
 }
 
@@ -362,6 +401,7 @@ mod tests {
         let torque = weight * 0.0125 / (2.0 * p.grip_force_n * p.torsion_radius_m);
         assert!(torque > weight / (2.0 * p.grip_force_n));
         assert!((j.min_mu - torque).abs() < 1e-6, "{j:?}");
+        assert_eq!(j.bound, Some(Bound::Torque), "{j:?}");
         assert_eq!(j.mu_grid, Some(0.2));
         assert!((j.contact_width_m - 0.06).abs() < 1e-9);
         assert!(j.holds_at(0.5));
@@ -484,6 +524,7 @@ mod tests {
             "{j:?}"
         );
         assert!(j.min_mu > 0.4, "{j:?}");
+        assert_eq!(j.bound, Some(Bound::Cone), "{j:?}");
         assert!(!j.holds_at(0.4));
     }
 
@@ -506,6 +547,7 @@ mod tests {
         assert!(centre.holds_at(0.5), "{centre:?}");
         assert!(end.min_mu > centre.min_mu + 0.3, "{centre:?} {end:?}");
         assert!(!end.holds_at(0.5), "{end:?}");
+        assert_eq!(end.bound, Some(Bound::Torque), "{end:?}");
     }
 
     #[test]
