@@ -1137,3 +1137,25 @@ fn sim_bench_lets_objects_come_to_rest_when_asked() {
         "{err}"
     );
 }
+
+/// Objects at rest are settled in rapier, whose V-HACD panics inside parry
+/// on some meshes (seed 98's fifteenth lying YCB object): the bench goes on
+/// with another voxelisation, and says nothing of it.
+#[test]
+fn sim_bench_settles_a_mesh_that_parry_cannot_decompose_at_first() {
+    let (ok, out, err) = graspd(&[
+        "sim-bench",
+        "--families",
+        "ycb_lying",
+        "--poses",
+        "15",
+        "--seed",
+        "98",
+        "--at-rest",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rows[0]["episodes"].as_u64(), Some(15), "{out}");
+}

@@ -23,6 +23,8 @@
 //! rapier's types (glam) are converted in `crate::robot::collide`, the one
 //! place parry's are.
 
+use std::panic::AssertUnwindSafe;
+
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use rapier3d_f64::prelude::{
     CCDSolver, ColliderBuilder, ColliderSet, DefaultBroadPhase, FrictionModel, ImpulseJointSet,
@@ -405,16 +407,42 @@ fn solid(m: &Mesh) -> Vec<SharedShape> {
         }
     }
     let pts: Vec<_> = m.vertices.iter().map(to_vector).collect();
-    let params = VHACDParameters {
-        resolution: 32,
-        max_convex_hulls: 16,
-        ..VHACDParameters::default()
-    };
-    vec![SharedShape::convex_decomposition_with_params(
-        &pts,
-        &m.triangles,
-        &params,
-    )]
+    // parry's V-HACD unwraps its own hulls and panics on some voxelisations
+    // ("exiting an unfinished work", seed 98's lying YCB #3): another
+    // resolution voxelises differently, and the hull is the last resort.
+    quiet_parry_hull_panics();
+    let decomposed = [32, 40, 24].into_iter().find_map(|resolution| {
+        let params = VHACDParameters {
+            resolution,
+            max_convex_hulls: 16,
+            ..VHACDParameters::default()
+        };
+        std::panic::catch_unwind(AssertUnwindSafe(|| {
+            SharedShape::convex_decomposition_with_params(&pts, &m.triangles, &params)
+        }))
+        .ok()
+    });
+    match decomposed {
+        Some(shape) => vec![shape],
+        None => SharedShape::convex_hull(&used).into_iter().collect(),
+    }
+}
+
+/// Keeps the panics of parry's convex hull, which [`solid`] catches, off
+/// stderr; every other panic goes to the hook that was there before.
+fn quiet_parry_hull_panics() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let before = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let hull = info
+                .location()
+                .is_some_and(|l| l.file().contains("parry3d") && l.file().contains("convex_hull"));
+            if !hull {
+                before(info);
+            }
+        }));
+    });
 }
 
 /// Plays out `grasp` (world frame) on `scene` with `gripper`'s pads
