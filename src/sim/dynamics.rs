@@ -77,6 +77,18 @@ pub enum LiftFailure {
     Unstable,
 }
 
+impl LiftFailure {
+    /// In a word or two.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::TooWide => "too wide",
+            Self::Table => "into the table",
+            Self::Dropped => "dropped",
+            Self::Unstable => "not at rest",
+        }
+    }
+}
+
 /// The most an object may settle before the lift is called off [m] …
 pub const UNSTABLE_M: f64 = 0.003;
 /// … and turn [rad].
@@ -96,6 +108,16 @@ pub struct Lift {
 impl Lift {
     pub fn lifted(&self) -> bool {
         self.failure.is_none()
+    }
+
+    /// In words, for a debug line: the outcome, the rise and the push.
+    pub fn describe(&self) -> String {
+        format!(
+            "{}, rose {:.0} mm, pushed {:.1} mm on the way in",
+            self.failure.map_or("lifted", LiftFailure::as_str),
+            self.rise_m * 1e3,
+            self.pushed_m * 1e3
+        )
     }
 
     fn failed(failure: LiftFailure) -> Self {

@@ -843,6 +843,7 @@ pub fn run(
                             l.agree_with_judge += usize::from(held == r.lifted());
                         }
                     }
+                    let (played_a, played_b) = (a, b);
                     let (a, b) = (a.is_some_and(|r| r.lifted()), b.is_some_and(|r| r.lifted()));
                     l.graspd += usize::from(a);
                     l.baseline += usize::from(b);
@@ -850,11 +851,31 @@ pub fn run(
                     l.only_baseline += usize::from(b && !a);
                     if a != b && std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
                         eprintln!(
-                            "{family} #{k} {label}: the rigid-body check lifted {} (graspd's {:?}, the baseline's {:?})",
+                            "{family} #{k} {label}: the rigid-body check lifted {} (graspd's {:?}: {}, the baseline's {:?}: {})",
                             if a { "graspd's only" } else { "the baseline's only" },
                             ours_executed.as_ref().map(|g| &g.approach),
+                            played_a.map_or("none".into(), |r| r.describe()),
                             naive_executed.as_ref().map(|g| &g.approach),
+                            played_b.map_or("none".into(), |r| r.describe()),
                         );
+                        for (who, g, j) in [
+                            ("graspd", &ours_executed, &ours),
+                            ("baseline", &naive_executed, &naive),
+                        ] {
+                            if let (Some(g), Some(j)) = (g, j) {
+                                let hand = g.world_from_tcp().rotation;
+                                eprintln!(
+                                    "  {who}: at {:.3?} from the target {:.3?}, closing {:.2?}, approach {:.2?}, opening {:.3} m; judge min μ {:.2} ({:?})",
+                                    Vector3::from(g.position) - target.coords,
+                                    target,
+                                    hand * Vector3::x(),
+                                    hand * Vector3::z(),
+                                    g.opening_m,
+                                    j.min_mu,
+                                    j.failure
+                                );
+                            }
+                        }
                     }
                 }
             }
