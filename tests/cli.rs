@@ -1103,6 +1103,17 @@ fn sim_bench_plays_the_grasps_out_with_dynamics_when_asked() {
         "{row}"
     );
     assert_eq!((n("played"), n("agree_with_judge")), (8, 8), "{row}");
+    // graspd's four, by the kind of frame they came from: every one counted
+    // once, the baseline's lifts beside them.
+    let kinds = l["by_approach"].as_array().unwrap();
+    let sum = |f: &str| kinds.iter().map(|k| k[f].as_u64().unwrap()).sum::<u64>();
+    assert_eq!(kinds.len(), 5, "{row}");
+    assert_eq!(kinds[0]["kind"], "from above", "{row}");
+    assert_eq!(
+        (sum("played"), sum("lifted"), sum("baseline_lifted")),
+        (4, 4, 4),
+        "{row}"
+    );
     assert_eq!(row["held_2"].as_u64(), Some(4), "{row}");
     let (ok, _, err) = graspd(&["sim-bench", "--dynamics"]);
     assert!(

@@ -80,7 +80,7 @@ pub struct FamilyRow {
 
 /// One family's episodes played out in the rigid-body check: graspd's
 /// grasp (the last view's) and the baseline's, each lifted 15 cm.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Lifted {
     pub graspd: usize,
     pub baseline: usize,
@@ -94,9 +94,52 @@ pub struct Lifted {
     /// Episodes left out: the object did not rest where the scene put it
     /// ([`dynamics::LiftFailure::Unstable`]).
     pub unstable: usize,
+    /// graspd's grasps played out, by the kind of frame they came from, in
+    /// [`APPROACH_KINDS`] order.
+    pub by_approach: [KindLifted; 5],
+}
+
+/// graspd's grasps of one kind of frame in the rigid-body check, and the
+/// baseline's on the same episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct KindLifted {
+    pub kind: &'static str,
+    pub played: usize,
+    pub lifted: usize,
+    pub baseline_lifted: usize,
+}
+
+impl Default for Lifted {
+    fn default() -> Self {
+        Self {
+            graspd: 0,
+            baseline: 0,
+            only_graspd: 0,
+            only_baseline: 0,
+            played: 0,
+            agree_with_judge: 0,
+            unstable: 0,
+            by_approach: APPROACH_KINDS.map(|kind| KindLifted {
+                kind,
+                played: 0,
+                lifted: 0,
+                baseline_lifted: 0,
+            }),
+        }
+    }
 }
 
 impl Lifted {
+    /// Counts graspd's grasp from a frame of `kind`, lifted or not, beside
+    /// the baseline's on the same episode.
+    fn count_kind(&mut self, kind: &str, lifted: bool, baseline_lifted: bool) {
+        if let Some(k) = self.by_approach.iter_mut().find(|k| k.kind == kind) {
+            k.played += 1;
+            k.lifted += usize::from(lifted);
+            k.baseline_lifted += usize::from(baseline_lifted);
+        }
+    }
+
     fn add(&mut self, o: &Self) {
         self.graspd += o.graspd;
         self.baseline += o.baseline;
@@ -105,6 +148,11 @@ impl Lifted {
         self.played += o.played;
         self.agree_with_judge += o.agree_with_judge;
         self.unstable += o.unstable;
+        for (k, ok) in self.by_approach.iter_mut().zip(&o.by_approach) {
+            k.played += ok.played;
+            k.lifted += ok.lifted;
+            k.baseline_lifted += ok.baseline_lifted;
+        }
     }
 }
 
@@ -845,6 +893,9 @@ pub fn run(
                     }
                     let (played_a, played_b) = (a, b);
                     let (a, b) = (a.is_some_and(|r| r.lifted()), b.is_some_and(|r| r.lifted()));
+                    if let (Some(g), Some(_)) = (&ours_executed, played_a) {
+                        l.count_kind(approach_kind(&g.approach), a, b);
+                    }
                     l.graspd += usize::from(a);
                     l.baseline += usize::from(b);
                     l.only_graspd += usize::from(a && !b);
@@ -1114,6 +1165,30 @@ pub fn lifted_table(rows: &[FamilyRow]) -> String {
         episodes += r.episodes;
     }
     s += &line("**all**", &all, episodes);
+    s += "\ngraspd's grasps lifted / played, by the frame they came from (the baseline's lifted on the same episodes):\n\n| family |";
+    for kind in APPROACH_KINDS {
+        s += &format!(" {kind} |");
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(APPROACH_KINDS.len());
+    s.push('\n');
+    let kinds = |name: &str, l: &Lifted| {
+        let mut s = format!("| {name} |");
+        for k in &l.by_approach {
+            s += &if k.played == 0 {
+                " |".to_string()
+            } else {
+                format!(" {} / {} ({}) |", k.lifted, k.played, k.baseline_lifted)
+            };
+        }
+        s + "\n"
+    };
+    for r in rows {
+        if let Some(l) = &r.lifted {
+            s += &kinds(&r.family, l);
+        }
+    }
+    s += &kinds("**all**", &all);
     s
 }
 
