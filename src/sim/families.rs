@@ -799,6 +799,11 @@ pub fn run(
                             row.held_2 += 1;
                         } else {
                             let why = j.failure.map_or("needs μ > 0.5", failure_name);
+                            let why = if j.tip_contact {
+                                format!("{why}, a pad on its tip edge only")
+                            } else {
+                                why.to_string()
+                            };
                             if std::env::var_os("GRASPD_BENCH_DEBUG").is_some() {
                                 dump(&format!("{family}_{k}_v{view}"), &cloud, &pose);
                                 let hand = grasp.world_from_tcp().rotation;

@@ -68,6 +68,10 @@ pub struct Judgement {
     pub contact_width_m: f64,
     /// Which requirement sets `min_mu` (`None` on failure before friction).
     pub bound: Option<Bound>,
+    /// A pad touched with its fingertip edge only: every point of its
+    /// patch on the pad's last row, the surface running on past the tip
+    /// (a lying toy's low lobe under a hand on the table's clearance).
+    pub tip_contact: bool,
 }
 
 /// The requirement that sets a judgement's least μ: each is a lower bound
@@ -183,6 +187,7 @@ fn failed(failure: Failure) -> Judgement {
         failure: Some(failure),
         contact_width_m: 0.0,
         bound: None,
+        tip_contact: false,
     }
 }
 
@@ -278,6 +283,8 @@ pub fn judge_with(
         Point3::from(p.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / p.len() as f64)
     };
     let (c1, c2) = (centre(&p1), centre(&p2));
+    let on_tip = |p: &[super::Hit]| p.iter().all(|h| (h.point - tcp).dot(&z) >= hd - 1e-6);
+    let tip_contact = on_tip(&p1) || on_tip(&p2);
     let width = (c2 - c1).dot(&x);
     if width <= 0.0 {
         return failed(Failure::Miss);
@@ -337,6 +344,7 @@ pub fn judge_with(
         },
         contact_width_m: width,
         bound: Some(bound),
+        tip_contact,
     }
 }
 
@@ -526,6 +534,29 @@ mod tests {
         assert!(j.min_mu > 0.4, "{j:?}");
         assert_eq!(j.bound, Some(Bound::Cone), "{j:?}");
         assert!(!j.holds_at(0.4));
+    }
+
+    /// A 6 cm ball gripped from above with the fingertips 15 mm over its
+    /// equator touches on the pads' tip edge only, at 30° to the closing
+    /// line; at the equator the pads touch face-on.
+    #[test]
+    fn a_pad_touching_with_its_tip_edge_only_is_flagged() {
+        let r = 0.03;
+        let profile: Vec<(f64, f64)> = (0..=32)
+            .map(|i| {
+                let t = std::f64::consts::PI * i as f64 / 32.0;
+                (r * (1.0 - t.cos()), (r * t.sin()).max(1e-4))
+            })
+            .collect();
+        let scene = Scene::tabletop(Shape::Profile(profile), 0.0);
+        let hd = gripper().finger_depth_m / 2.0;
+        let at = |tip: f64| grasp([0.0, 0.0, tip + hd], Vector3::x(), -Vector3::z(), 0.08);
+        let high = judge(&scene, &at(r + 0.015), &gripper());
+        assert!(high.tip_contact, "{high:?}");
+        assert!(high.min_mu > 0.5, "{high:?}");
+        let equator = judge(&scene, &at(r - 0.005), &gripper());
+        assert!(!equator.tip_contact, "{equator:?}");
+        assert!(equator.holds_at(0.5), "{equator:?}");
     }
 
     #[test]
