@@ -432,17 +432,15 @@ fn solid(m: &Mesh) -> Vec<SharedShape> {
     // parry's V-HACD unwraps its own hulls and panics on some voxelisations
     // ("exiting an unfinished work", seed 98's lying YCB #3): another
     // resolution voxelises differently, and the hull is the last resort.
-    quiet_parry_hull_panics();
     let decomposed = [32, 40, 24].into_iter().find_map(|resolution| {
         let params = VHACDParameters {
             resolution,
             max_convex_hulls: 16,
             ..VHACDParameters::default()
         };
-        std::panic::catch_unwind(AssertUnwindSafe(|| {
+        quietly_caught(|| {
             SharedShape::convex_decomposition_with_params(&pts, &m.triangles, &params)
-        }))
-        .ok()
+        })
     });
     match decomposed {
         Some(shape) => vec![shape],
@@ -450,21 +448,28 @@ fn solid(m: &Mesh) -> Vec<SharedShape> {
     }
 }
 
-/// Keeps the panics of parry's convex hull, which [`solid`] catches, off
-/// stderr; every other panic goes to the hook that was there before.
-fn quiet_parry_hull_panics() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
+thread_local! {
+    /// Set while [`quietly_caught`] runs its closure on this thread.
+    static CATCHING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// `f()`, or `None` when it panics, without the panic's message on stderr.
+/// Every other panic, on any thread, still goes to the hook that was there
+/// before.
+fn quietly_caught<T>(f: impl FnOnce() -> T) -> Option<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
         let before = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
-            let hull = info
-                .location()
-                .is_some_and(|l| l.file().contains("parry3d") && l.file().contains("convex_hull"));
-            if !hull {
+            if !CATCHING.with(|c| c.get()) {
                 before(info);
             }
         }));
     });
+    CATCHING.with(|c| c.set(true));
+    let out = std::panic::catch_unwind(AssertUnwindSafe(f)).ok();
+    CATCHING.with(|c| c.set(false));
+    out
 }
 
 /// Plays out `grasp` (world frame) on `scene` with `gripper`'s pads
@@ -731,13 +736,7 @@ mod tests {
     #[test]
     fn a_ball_pinched_far_above_its_equator_slips_out() {
         let r = 0.02;
-        let profile: Vec<(f64, f64)> = (0..=16)
-            .map(|k| {
-                let t = std::f64::consts::PI * k as f64 / 16.0;
-                (r * (1.0 - t.cos()), (r * t.sin()).max(1e-4))
-            })
-            .collect();
-        let scene = Scene::tabletop(Shape::Profile(profile), 0.0);
+        let scene = Scene::tabletop(Shape::ball(r, 16), 0.0);
         let pinch = |bottom: f64, mu: f64| {
             let grasp = Grasp {
                 opening_m: 0.06,

@@ -388,13 +388,7 @@ fn object(
         }
         "balls" => {
             let r = uniform(rng, 0.015, 0.04);
-            let profile: Vec<(f64, f64)> = (0..=16)
-                .map(|i| {
-                    let t = std::f64::consts::PI * i as f64 / 16.0;
-                    (r * (1.0 - t.cos()), (r * t.sin()).max(1e-4))
-                })
-                .collect();
-            (Shape::Profile(profile), format!("ball ⌀{:.0} mm", 2e3 * r))
+            (Shape::ball(r, 16), format!("ball ⌀{:.0} mm", 2e3 * r))
         }
         "flat" => {
             let h = uniform(rng, 0.01, 0.03);

@@ -542,13 +542,7 @@ mod tests {
     #[test]
     fn a_pad_touching_with_its_tip_edge_only_is_flagged() {
         let r = 0.03;
-        let profile: Vec<(f64, f64)> = (0..=32)
-            .map(|i| {
-                let t = std::f64::consts::PI * i as f64 / 32.0;
-                (r * (1.0 - t.cos()), (r * t.sin()).max(1e-4))
-            })
-            .collect();
-        let scene = Scene::tabletop(Shape::Profile(profile), 0.0);
+        let scene = Scene::tabletop(Shape::ball(r, 32), 0.0);
         let hd = gripper().finger_depth_m / 2.0;
         let at = |tip: f64| grasp([0.0, 0.0, tip + hd], Vector3::x(), -Vector3::z(), 0.08);
         let high = judge(&scene, &at(r + 0.015), &gripper());

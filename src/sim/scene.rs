@@ -49,6 +49,19 @@ pub enum Shape {
 }
 
 impl Shape {
+    /// A ball of `radius` [m] resting on the table, as a revolved profile of
+    /// `segments` steps from pole to pole (the bottom pole a 0.1 mm flat).
+    pub fn ball(radius: f64, segments: usize) -> Self {
+        Self::Profile(
+            (0..=segments)
+                .map(|i| {
+                    let t = std::f64::consts::PI * i as f64 / segments as f64;
+                    (radius * (1.0 - t.cos()), (radius * t.sin()).max(1e-4))
+                })
+                .collect(),
+        )
+    }
+
     /// Built-in shapes by name:
     /// - `bottle`: a sport water bottle, body r 0.035 m to 0.16 m, shoulder
     ///   tapering to a neck r 0.014 m, 0.24 m tall;
