@@ -488,6 +488,12 @@ pub struct ApproachConfig {
     /// (the horizontal offset of the footprint's centre from it), which the
     /// pads' torsional friction must carry when lifting [rad/m].
     pub lever_weight_rad_per_m: f64,
+    /// The lever weight counts in full for an object whose seen bounding
+    /// box holds this volume or more, and in proportion below it [m³]:
+    /// gravity's torque grows with the mass, and a light toy gripped off
+    /// its centre does not turn in the pads (docs/planner.md, the
+    /// twenty-first round). 0 counts it in full always.
+    pub lever_full_volume_m3: f64,
     /// Ranking: score per unit of |X · up|, the closing axis's slope: the
     /// walls of things on a table are near vertical, so a sloping closing
     /// axis meets them at a slant [rad].
@@ -584,6 +590,7 @@ impl Default for ApproachConfig {
             width_weight_rad: 0.4,
             square_weight_rad: 1.0,
             lever_weight_rad_per_m: 10.0,
+            lever_full_volume_m3: 0.0005,
             contact_tilt: true,
             max_contact_tilt_rad: 0.6,
             max_contact_tilt_at_table_rad: 0.3,
@@ -626,6 +633,7 @@ impl ApproachConfig {
             width_weight_rad: 0.0,
             square_weight_rad: 0.0,
             lever_weight_rad_per_m: 0.0,
+            lever_full_volume_m3: 0.0,
             contact_tilt: false,
             max_contact_tilt_rad: 0.6,
             max_contact_tilt_at_table_rad: 0.3,
@@ -832,6 +840,7 @@ impl PlannerConfig {
             a.lever_weight_rad_per_m,
             1000.0,
         )?;
+        non_negative("approach.lever_full_volume_m3", a.lever_full_volume_m3, 1.0)?;
         non_negative("approach.level_weight_rad", a.level_weight_rad, 100.0)?;
         non_negative("approach.width_weight_rad", a.width_weight_rad, 100.0)?;
         non_negative("approach.square_weight_rad", a.square_weight_rad, 100.0)?;
@@ -912,6 +921,12 @@ mod tests {
         assert!(e.to_string().contains("next_view.distance_m"), "{e}");
         let e = PlannerConfig::from_toml("[gripper]\nhand_width_m = -1\n").unwrap_err();
         assert!(e.to_string().contains("gripper.hand_width_m"), "{e}");
+        let e =
+            PlannerConfig::from_toml("[approach]\nlever_full_volume_m3 = -0.001\n").unwrap_err();
+        assert!(
+            e.to_string().contains("approach.lever_full_volume_m3"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -368,6 +368,7 @@ fn search_target(
     d.object_frame_ms += ms(t);
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
     let mass_centre = footprint.map_or(centroid, |f| f.centre);
+    let lever_share = lever_share(&info.extent_m, config.approach.lever_full_volume_m3);
     let shadow = config
         .approach
         .occlusion_check
@@ -442,7 +443,7 @@ fn search_target(
             });
             let score = e.window.score
                 + a.square_weight_rad * misaligned
-                + a.lever_weight_rad_per_m * lever
+                + a.lever_weight_rad_per_m * lever_share * lever
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
                 + a.tilt_weight_rad * tilt
@@ -968,6 +969,20 @@ fn object_info(
     }
 }
 
+/// The share of `approach.lever_weight_rad_per_m` that counts for an
+/// object whose seen bounding box is `extent_m`: all of it from `full_m3`
+/// up (and always when `full_m3` is 0), in proportion to the box's volume
+/// below it. Gravity's torque about the closing line grows with the mass;
+/// a light toy gripped off its middle does not turn in the pads, and its
+/// middle is where its limbs stick out under the fingertips.
+fn lever_share(extent_m: &[f64; 3], full_m3: f64) -> f64 {
+    if full_m3 > 0.0 {
+        (extent_m.iter().product::<f64>() / full_m3).min(1.0)
+    } else {
+        1.0
+    }
+}
+
 /// The hand frame in the object frame: x = X (closing), y = −Y (finger
 /// width), z = −Z (approach) — a half turn about X.
 fn hand_in_object() -> UnitQuaternion<f64> {
@@ -1178,6 +1193,18 @@ mod tests {
             main_plane_points: 50,
             distance_m: 0.7,
         }
+    }
+
+    #[test]
+    fn the_lever_counts_in_full_for_a_big_object_and_in_proportion_for_a_small_one() {
+        let full = 5e-4;
+        // A lying bottle's box, 0.7 L: all of it.
+        assert_eq!(lever_share(&[0.06, 0.19, 0.06], full), 1.0);
+        // A small teddy's box, 86 cm³: a sixth.
+        let teddy = lever_share(&[0.034, 0.068, 0.037], full);
+        assert!((teddy - 0.171).abs() < 1e-3, "{teddy}");
+        // Off: all of it, however small.
+        assert_eq!(lever_share(&[0.01, 0.01, 0.01], 0.0), 1.0);
     }
 
     #[test]
