@@ -478,3 +478,47 @@ fn a_low_lens_whose_contacts_read_slanted_is_answered_by_the_fallback() {
         "{answered_when_limited} of {views} answered when limited"
     );
 }
+
+/// The best grasp's score on `shape` seen from 45°, under `config`.
+fn best_score(shape: &Shape, config: &PlannerConfig) -> f64 {
+    let scene = Scene::tabletop_at(shape, [0.4, 0.0], 0.3);
+    let pose = seen_from(Point3::new(0.4, 0.0, 0.02), 0.6, 45.0);
+    let cloud = camera().render(&scene, &pose);
+    let p = plan(&cloud, &pose, config);
+    let Outcome::Grasp { grasp, .. } = &p.outcome else {
+        panic!("{} ({})", p.outcome.name(), p.reason);
+    };
+    grasp.score
+}
+
+#[test]
+fn the_lever_counts_in_the_ranking_by_the_objects_size() {
+    let with_share = PlannerConfig::default();
+    let mut in_full = with_share.clone();
+    in_full.approach.lever_full_volume_m3 = 0.0;
+    let mut none = with_share.clone();
+    none.approach.lever_weight_rad_per_m = 0.0;
+    // A small block (3 × 6 × 2.5 cm, 45 cm³): a tenth of the lever counts,
+    // so its best score lies between no lever term and the full one.
+    let small = Shape::Box {
+        x: 0.03,
+        y: 0.06,
+        z: 0.025,
+    };
+    let (s_none, s_share, s_full) = (
+        best_score(&small, &none),
+        best_score(&small, &with_share),
+        best_score(&small, &in_full),
+    );
+    assert!(
+        s_none <= s_share && s_share < s_full,
+        "none {s_none}, with the share {s_share}, in full {s_full}"
+    );
+    // A box of 1.3 L: the lever counts in full either way.
+    let big = Shape::Box {
+        x: 0.06,
+        y: 0.12,
+        z: 0.18,
+    };
+    assert_eq!(best_score(&big, &with_share), best_score(&big, &in_full));
+}

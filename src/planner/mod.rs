@@ -368,7 +368,7 @@ fn search_target(
     d.object_frame_ms += ms(t);
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
     let mass_centre = footprint.map_or(centroid, |f| f.centre);
-    let lever_share = lever_share(&info.extent_m, config.approach.lever_full_volume_m3);
+    let lever_part = lever_share(&info.extent_m, config.approach.lever_full_volume_m3);
     let shadow = config
         .approach
         .occlusion_check
@@ -443,7 +443,7 @@ fn search_target(
             });
             let score = e.window.score
                 + a.square_weight_rad * misaligned
-                + a.lever_weight_rad_per_m * lever_share * lever
+                + a.lever_weight_rad_per_m * lever_part * lever
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
                 + a.tilt_weight_rad * tilt
