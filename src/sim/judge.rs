@@ -69,8 +69,8 @@ pub struct Judgement {
     /// Which requirement sets `min_mu` (`None` on failure before friction).
     pub bound: Option<Bound>,
     /// A pad touched with its fingertip edge only: every point of its
-    /// patch on the pad's last row, the surface running on past the tip
-    /// (a lying toy's low lobe under a hand on the table's clearance).
+    /// patch within [`TIP_EDGE_M`] of the tip, the surface running on past
+    /// it (a lying toy's low lobe under a hand on the table's clearance).
     pub tip_contact: bool,
 }
 
@@ -146,8 +146,28 @@ impl ExecutionError {
     }
 }
 
-/// Samples per pad side (a 9 × 9 grid over the pad).
+/// Samples per side of the fingers' leading faces on the way in (a 9 × 9
+/// grid).
 const GRID: usize = 9;
+
+/// Samples per pad side when closing: a 33 × 33 grid, 1.25 mm apart on a
+/// 4 cm pad. A flat pad meets a small round lobe at its crest; 5 mm apart
+/// (the 9 × 9 grid this was before) the nearest sample could lie 2.5 mm
+/// off the crest in each direction, where a 5 mm lobe's normal is tilted
+/// 30–45°, and the judge read slips where the rigid-body check lifted
+/// (docs/planner.md, the twenty-second round).
+const PAD_GRID: usize = 33;
+
+/// How far from the fingertip a patch may reach and still be on the tip's
+/// edge [m]: half the 5 mm the pad's rows were apart when the flag was
+/// made (a 9 × 9 grid), so it flags what it flagged then.
+const TIP_EDGE_M: f64 = 0.0025;
+
+/// The cone angle at which the search for the best pair of contacts
+/// stops [rad]: a pair this square holds at any μ the bench reports
+/// (μ 0.005). Square walls stop at their first pair, so a flat face's
+/// thousand samples per pad do not make a million pairs.
+const SQUARE_ENOUGH_RAD: f64 = 0.005;
 
 /// The judge's model of the pads and the lift. [`Physics::default`] is
 /// the one every figure in the docs was measured with; the others are
@@ -254,12 +274,14 @@ pub fn judge_with(
     // best aligned with the closing axis (the edge's normal cone).
     // Each pad's patch: every pad point within `pad_compliance_m` of its
     // first touch.
+    let pad_grid = |k: usize| -1.0 + 2.0 * k as f64 / (PAD_GRID - 1) as f64;
     let contact = |side: f64| -> Vec<super::Hit> {
         let dir = -x * side;
-        let mut hits = Vec::with_capacity(GRID * GRID);
-        for i in 0..GRID {
-            for j in 0..GRID {
-                let start = tcp + x * (side * half_open) + y * (grid(i) * hw) + z * (grid(j) * hd);
+        let mut hits = Vec::with_capacity(PAD_GRID * PAD_GRID);
+        for i in 0..PAD_GRID {
+            for j in 0..PAD_GRID {
+                let start =
+                    tcp + x * (side * half_open) + y * (pad_grid(i) * hw) + z * (pad_grid(j) * hd);
                 if let Some(hit) = scene.cast_hit(&start, &dir) {
                     // Each pad travels at most to the far side of the opening.
                     if hit.t <= 2.0 * half_open {
@@ -283,7 +305,10 @@ pub fn judge_with(
         Point3::from(p.iter().map(|h| h.point.coords).sum::<Vector3<f64>>() / p.len() as f64)
     };
     let (c1, c2) = (centre(&p1), centre(&p2));
-    let on_tip = |p: &[super::Hit]| p.iter().all(|h| (h.point - tcp).dot(&z) >= hd - 1e-6);
+    let on_tip = |p: &[super::Hit]| {
+        p.iter()
+            .all(|h| (h.point - tcp).dot(&z) >= hd - TIP_EDGE_M - 1e-6)
+    };
     let tip_contact = on_tip(&p1) || on_tip(&p2);
     let width = (c2 - c1).dot(&x);
     if width <= 0.0 {
@@ -296,18 +321,29 @@ pub fn judge_with(
     // when some point of each patch has the line between them inside both
     // friction cones. Normals face the pad that found them (towards the
     // ray): that is the inward direction a pad pushes along.
-    let mut best = f64::INFINITY;
-    for a in &p1 {
+    // By cosines: the pair whose worse cone angle is the least has the
+    // greatest lesser cosine.
+    let enough = SQUARE_ENOUGH_RAD.cos();
+    let mut best_cos = f64::NEG_INFINITY;
+    'pairs: for a in &p1 {
         for b in &p2 {
-            let Some(line) = (b.point - a.point).try_normalize(1e-9) else {
+            let d = b.point - a.point;
+            let len = d.norm();
+            if len < 1e-9 {
                 continue;
-            };
-            let theta = (-a.normal).angle(&line).max((-b.normal).angle(&-line));
-            best = best.min(theta);
+            }
+            let cos = (-a.normal.dot(&d)).min(b.normal.dot(&d)) / len;
+            if cos > best_cos {
+                best_cos = cos;
+                if cos >= enough {
+                    break 'pairs;
+                }
+            }
         }
     }
+    let best = best_cos.clamp(-1.0, 1.0).acos();
     let mut min_mu = best.tan().abs();
-    if !best.is_finite() || best >= std::f64::consts::FRAC_PI_2 {
+    if !best_cos.is_finite() || best_cos <= 0.0 {
         min_mu = f64::INFINITY;
     }
     let mut bound = Bound::Cone;
@@ -351,8 +387,10 @@ pub fn judge_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::mesh::Mesh;
     use crate::sim::Shape;
     use nalgebra::{Matrix3, Rotation3, Translation3};
+    use std::sync::Arc;
 
     /// A grasp with closing axis `x`, approach `z`, TCP at `p`.
     fn grasp(p: [f64; 3], x: Vector3<f64>, z: Vector3<f64>, opening: f64) -> Grasp {
@@ -551,6 +589,31 @@ mod tests {
         let equator = judge(&scene, &at(r - 0.005), &gripper());
         assert!(!equator.tip_contact, "{equator:?}");
         assert!(equator.holds_at(0.5), "{equator:?}");
+    }
+
+    #[test]
+    fn a_small_round_knob_is_met_at_its_crest() {
+        // A block 4 cm tall with an 8 mm ball standing 6 mm out of its +x
+        // face, gripped from above between the block's −x wall and the
+        // ball. The ball's crest lies midway between the 5 mm rows and
+        // columns a 9 × 9 grid would sample: the nearest of those meets
+        // the ball 3.5 mm off its crest, where its normal is 62° off the
+        // closing axis (μ ≈ 0.6 with the wall's normal). A flat pad meets
+        // the crest.
+        let r = 0.004;
+        let block = Mesh::cuboid(
+            Point3::new(-0.01, 0.0, 0.02),
+            Vector3::new(0.01, 0.02, 0.02),
+        );
+        let knob = Shape::ball(r, 32)
+            .to_mesh()
+            .mapped(|p| Point3::new(p.x + 0.002, p.y + 0.0025, p.z + 0.0225 - r));
+        let scene = Scene::tabletop(Shape::Mesh(Arc::new(block.merged(&knob))), 0.0);
+        let g = grasp([-0.006, 0.0, 0.03], Vector3::x(), -Vector3::z(), 0.05);
+        let j = judge(&scene, &g, &gripper());
+        assert_eq!(j.failure, None, "{j:?}");
+        assert!(j.min_mu < 0.2, "{j:?}");
+        assert!((j.contact_width_m - (0.022 + r)).abs() < 0.001, "{j:?}");
     }
 
     #[test]
