@@ -607,7 +607,12 @@ fn pad_checks(
         return (verdict, 0.0);
     }
     let table = obstacles.table.map(|t| (obstacles.world_from_object, t));
-    let tilt_rad = contact_tilt(hand, pads, table, config).unwrap_or(0.0);
+    let mut tilt_rad = contact_tilt(hand, pads, table, config).unwrap_or(0.0);
+    if a.tip_flank {
+        if let Some(flank) = tip_flank_tilt(pads, config) {
+            tilt_rad = tilt_rad.max(flank);
+        }
+    }
     // On the table's clearance the pads cannot go lower to meet the
     // widest line: the stricter limit, where the side under the pads spans
     // enough height for the estimate's ±1 cm fit (on a disc a centimetre
@@ -648,7 +653,14 @@ const STRICT_TILT_SPAN_M: f64 = 0.015;
 /// pad's.
 pub struct Pads {
     sides: [Vec<(f64, f64, f64)>; 2],
+    /// The same for the points up to [`PAST_TIPS_M`] past the fingertips
+    /// along the approach, under the pads' width.
+    past_tips: [Vec<(f64, f64, f64)>; 2],
 }
+
+/// How far past the fingertips [`tip_flank_tilt`] looks for a side that
+/// reaches further out [m]: on the table's clearance, down to the table.
+const PAST_TIPS_M: f64 = 0.01;
 
 impl Pads {
     pub fn under(hand: &HandInObject, points: &[Point3<f64>], config: &PlannerConfig) -> Self {
@@ -656,19 +668,83 @@ impl Pads {
         let [cx, cy, cz] = hand.tcp;
         let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
         let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
-        let side = |sign: f64| {
-            points
-                .iter()
-                .filter(|p| (p.y - cy).abs() <= hw && (p.z - cz).abs() <= hd)
-                .map(|p| (sign * (p.x - cx), p.y - cy, p.z - cz))
-                .filter(|&(out, _, _)| out > 0.0 && out <= reach)
-                .collect()
+        let mut pads = Self {
+            sides: [Vec::new(), Vec::new()],
+            past_tips: [Vec::new(), Vec::new()],
         };
-        Self {
-            sides: [side(-1.0), side(1.0)],
+        for p in points {
+            let (y, z) = (p.y - cy, p.z - cz);
+            if y.abs() > hw || z > hd || z < -hd - PAST_TIPS_M {
+                continue;
+            }
+            for (k, sign) in [-1.0, 1.0].into_iter().enumerate() {
+                let out = sign * (p.x - cx);
+                if out > 0.0 && out <= reach {
+                    let to = if z >= -hd {
+                        &mut pads.sides[k]
+                    } else {
+                        &mut pads.past_tips[k]
+                    };
+                    to.push((out, y, z));
+                }
+            }
         }
+        pads
     }
 }
+
+/// The second largest outward offset of `points` and that point's depth
+/// (one stray point is not a surface).
+fn second_outermost<'a>(points: impl Iterator<Item = &'a (f64, f64, f64)>) -> Option<(f64, f64)> {
+    let mut first: Option<(f64, f64)> = None;
+    let mut second: Option<(f64, f64)> = None;
+    for q in points {
+        if first.is_none_or(|f| q.0 > f.0) {
+            second = first;
+            first = Some((q.0, q.2));
+        } else if second.is_none_or(|s| q.0 > s.0) {
+            second = Some((q.0, q.2));
+        }
+    }
+    second
+}
+
+/// The larger of the two pads' tilts [rad] where a pad first touches with
+/// its fingertips on the upper flank of a side that goes on further out
+/// past them (a lying toy's limb, a lens-shaped pebble's rim under a hand
+/// on the table's clearance): `None` where neither does. The surface from
+/// the tips out to the side's outermost point past them, within
+/// [`PAST_TIPS_M`], is the flank, and its slope the least the normal is
+/// tilted by there. [`contact_tilt`] reads only the points under the pads,
+/// where such a flank ends at the tips' bin and looks square.
+pub fn tip_flank_tilt(pads: &Pads, config: &PlannerConfig) -> Option<f64> {
+    let hd = config.gripper.finger_depth_m / 2.0;
+    let step = config.search.row_step_m;
+    let mut worst: Option<f64> = None;
+    for (under, past) in pads.sides.iter().zip(&pads.past_tips) {
+        let Some((in_pad, _)) = second_outermost(under.iter()) else {
+            continue;
+        };
+        let Some((at_tips, _)) = second_outermost(under.iter().filter(|q| q.2 < -hd + step)) else {
+            continue;
+        };
+        let Some((beyond, z)) = second_outermost(past.iter()) else {
+            continue;
+        };
+        // The pad touches first at its tips, and the side reaches out past them.
+        let excess = beyond - at_tips;
+        if at_tips < in_pad - PAD_COMPLIANCE_M || excess <= FLANK_NOISE_M {
+            continue;
+        }
+        let tilt = (excess / (-hd - z).max(step / 2.0)).atan();
+        worst = Some(worst.map_or(tilt, |w| w.max(tilt)));
+    }
+    worst
+}
+
+/// How much further out past the tips a side must reach to be a flank
+/// rather than noise [m].
+const FLANK_NOISE_M: f64 = 0.0005;
 
 /// How far apart along the approach the two pads' first contacts lie [m]:
 /// per pad, the depth range of the points within [`PAD_COMPLIANCE_M`] of
@@ -1346,6 +1422,70 @@ mod tests {
         let round = two_sides(|_, z| Some(0.04 - z * z / 0.08));
         let t = tilt(&round, None, &cfg).unwrap();
         assert!(t < 0.15, "{t}");
+    }
+
+    /// A wall at x = −0.04 and a right side at x = `right(z)`, 2 mm apart
+    /// over the pads' width, from 1 cm past [`HAND`]'s fingertips
+    /// (z = −0.02) to its palm.
+    fn sides_past_the_tips(right: impl Fn(f64) -> f64) -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=25 {
+                let (y, z) = (-0.02 + 0.002 * i as f64, -0.03 + 0.002 * j as f64);
+                pts.push(Point3::new(-0.04, y, z));
+                pts.push(Point3::new(right(z), y, z));
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn fingertips_on_the_upper_flank_of_a_low_lobe_are_a_slanted_contact() {
+        let cfg = PlannerConfig::default();
+        let flank = |pts: &[Point3<f64>]| tip_flank_tilt(&Pads::under(&HAND, pts, &cfg), &cfg);
+        // A limb 16 mm thick whose crest lies 6 mm past the tips, 4.5 mm
+        // out from a body above it: the pad meets the limb's upper flank at
+        // its tips, and the body 2 mm in from there.
+        let limb = sides_past_the_tips(|z| {
+            let dz: f64 = z + 0.026;
+            if dz.abs() < 0.008 {
+                (0.022 + (0.008f64.powi(2) - dz * dz).sqrt()).max(0.0255)
+            } else {
+                0.0255
+            }
+        });
+        let t = flank(&limb).expect("a flank");
+        assert!(t > cfg.approach.max_contact_tilt_at_table_rad, "{t}");
+        // Under the pads alone the flank's 2 mm ends in the tips' bin.
+        let under = tilt(&limb, None, &cfg).unwrap();
+        assert!(under < t, "{under} {t}");
+        // A wall that goes on past the tips, and a round side whose widest
+        // line the pads reach, have no flank.
+        assert_eq!(flank(&sides_past_the_tips(|_| 0.04)), None);
+        let round = sides_past_the_tips(|z| 0.04 - z * z / 0.08);
+        assert_eq!(flank(&round), None);
+        // On the table's clearance the flank refuses the window; without
+        // the check the points under the pads accept it.
+        let pose = Isometry3::identity();
+        let table = Plane {
+            normal: Vector3::z_axis(),
+            offset: -0.02 - cfg.collision.table_clearance_m - cfg.approach.table_margin_m,
+        };
+        let verdict = |cfg: &PlannerConfig| {
+            let obstacles = Obstacles {
+                shadow: None,
+                closing_along_view: 0.0,
+                world_from_object: &pose,
+                table: Some(&table),
+                points: &limb,
+            };
+            let pads = Pads::under(&HAND, &limb, cfg);
+            pad_checks(&HAND, Verdict::Accepted, &pads, &obstacles, cfg).0
+        };
+        assert!(matches!(verdict(&cfg), Verdict::ContactSlanted { .. }));
+        let mut off = cfg.clone();
+        off.approach.tip_flank = false;
+        assert_eq!(verdict(&off), Verdict::Accepted);
     }
 
     #[test]

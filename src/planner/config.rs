@@ -531,6 +531,13 @@ pub struct ApproachConfig {
     /// tall lobes gripped on their upper flanks (docs/planner.md, the
     /// eighteenth round).
     pub max_contact_tilt_at_table_rad: f64,
+    /// With `contact_tilt`: where a pad first touches at its fingertips
+    /// and the side reaches further out within 1 cm past them, that flank's
+    /// slope is the contact's tilt if it is the larger (a lying toy's limb
+    /// under a hand on the table's clearance; docs/planner.md, the
+    /// twenty-second round). The points under the pads alone read such a
+    /// flank square.
+    pub tip_flank: bool,
     /// Ranking: score per radian of contact tilt.
     pub contact_tilt_weight: f64,
     /// Stage G on the contacts themselves: the points each pad touches
@@ -592,6 +599,7 @@ impl Default for ApproachConfig {
             lever_weight_rad_per_m: 10.0,
             lever_full_volume_m3: 0.0005,
             contact_tilt: true,
+            tip_flank: true,
             max_contact_tilt_rad: 0.6,
             max_contact_tilt_at_table_rad: 0.3,
             contact_tilt_weight: 0.0,
@@ -635,6 +643,7 @@ impl ApproachConfig {
             lever_weight_rad_per_m: 0.0,
             lever_full_volume_m3: 0.0,
             contact_tilt: false,
+            tip_flank: false,
             max_contact_tilt_rad: 0.6,
             max_contact_tilt_at_table_rad: 0.3,
             contact_tilt_weight: 0.0,
