@@ -711,8 +711,8 @@ fn second_outermost<'a>(points: impl Iterator<Item = &'a (f64, f64, f64)>) -> Op
 
 /// The larger of the two pads' tilts [rad] where a pad first touches with
 /// its fingertips on the upper flank of a side that goes on further out
-/// past them (a lying toy's limb, a lens-shaped pebble's rim under a hand
-/// on the table's clearance): `None` where neither does. The surface from
+/// past them (a lying toy's limb under a hand on the table's clearance):
+/// `None` where neither does. The surface from
 /// the tips out to the side's outermost point past them, within
 /// [`PAST_TIPS_M`], is the flank, and its slope the least the normal is
 /// tilted by there. [`contact_tilt`] reads only the points under the pads,
