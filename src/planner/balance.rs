@@ -668,13 +668,19 @@ impl Pads {
         let [cx, cy, cz] = hand.tcp;
         let (hw, hd) = (g.hand_width_m / 2.0, g.finger_depth_m / 2.0);
         let reach = hand.opening_m / 2.0 + PAD_COMPLIANCE_M;
+        // Past the tips only for the check that reads them.
+        let past = if config.approach.tip_flank {
+            PAST_TIPS_M
+        } else {
+            0.0
+        };
         let mut pads = Self {
             sides: [Vec::new(), Vec::new()],
             past_tips: [Vec::new(), Vec::new()],
         };
         for p in points {
             let (y, z) = (p.y - cy, p.z - cz);
-            if y.abs() > hw || z > hd || z < -hd - PAST_TIPS_M {
+            if y.abs() > hw || z > hd || z < -hd - past {
                 continue;
             }
             for (k, sign) in [-1.0, 1.0].into_iter().enumerate() {
@@ -1408,6 +1414,25 @@ mod tests {
         contact_tilt(&HAND, &Pads::under(&HAND, points, cfg), table, cfg)
     }
 
+    /// [`pad_checks`] of [`HAND`] on `points` over a table at z = `table_z`
+    /// (the object frame is the world's).
+    fn pad_verdict(points: &[Point3<f64>], table_z: f64, cfg: &PlannerConfig) -> Verdict {
+        let pose = Isometry3::identity();
+        let table = Plane {
+            normal: Vector3::z_axis(),
+            offset: table_z,
+        };
+        let obstacles = Obstacles {
+            shadow: None,
+            closing_along_view: 0.0,
+            world_from_object: &pose,
+            table: Some(&table),
+            points,
+        };
+        let pads = Pads::under(&HAND, points, cfg);
+        pad_checks(&HAND, Verdict::Accepted, &pads, &obstacles, cfg).0
+    }
+
     /// [`contact_depth_gap`] of [`HAND`] on `points`.
     fn depth_gap(points: &[Point3<f64>], cfg: &PlannerConfig) -> Option<f64> {
         contact_depth_gap(&Pads::under(&HAND, points, cfg))
@@ -1466,26 +1491,14 @@ mod tests {
         assert_eq!(flank(&round), None);
         // On the table's clearance the flank refuses the window; without
         // the check the points under the pads accept it.
-        let pose = Isometry3::identity();
-        let table = Plane {
-            normal: Vector3::z_axis(),
-            offset: -0.02 - cfg.collision.table_clearance_m - cfg.approach.table_margin_m,
-        };
-        let verdict = |cfg: &PlannerConfig| {
-            let obstacles = Obstacles {
-                shadow: None,
-                closing_along_view: 0.0,
-                world_from_object: &pose,
-                table: Some(&table),
-                points: &limb,
-            };
-            let pads = Pads::under(&HAND, &limb, cfg);
-            pad_checks(&HAND, Verdict::Accepted, &pads, &obstacles, cfg).0
-        };
-        assert!(matches!(verdict(&cfg), Verdict::ContactSlanted { .. }));
+        let on = -0.02 - cfg.collision.table_clearance_m - cfg.approach.table_margin_m;
+        assert!(matches!(
+            pad_verdict(&limb, on, &cfg),
+            Verdict::ContactSlanted { .. }
+        ));
         let mut off = cfg.clone();
         off.approach.tip_flank = false;
-        assert_eq!(verdict(&off), Verdict::Accepted);
+        assert_eq!(pad_verdict(&limb, on, &off), Verdict::Accepted);
     }
 
     #[test]
@@ -1518,26 +1531,13 @@ mod tests {
             t > a.max_contact_tilt_at_table_rad && t < a.max_contact_tilt_rad,
             "{t}"
         );
-        let pose = Isometry3::identity();
-        let verdict = |table_z: f64| {
-            let table = Plane {
-                normal: Vector3::z_axis(),
-                offset: table_z,
-            };
-            let obstacles = Obstacles {
-                shadow: None,
-                closing_along_view: 0.0,
-                world_from_object: &pose,
-                table: Some(&table),
-                points: &side,
-            };
-            let pads = Pads::under(&HAND, &side, &cfg);
-            pad_checks(&HAND, Verdict::Accepted, &pads, &obstacles, &cfg).0
-        };
         // The fingertips (z = −0.02) at the clearance and margin over the table.
         let on = -0.02 - cfg.collision.table_clearance_m - a.table_margin_m;
-        assert!(matches!(verdict(on), Verdict::ContactSlanted { .. }));
-        assert_eq!(verdict(-0.5), Verdict::Accepted);
+        assert!(matches!(
+            pad_verdict(&side, on, &cfg),
+            Verdict::ContactSlanted { .. }
+        ));
+        assert_eq!(pad_verdict(&side, -0.5, &cfg), Verdict::Accepted);
     }
 
     #[test]

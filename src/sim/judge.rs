@@ -234,7 +234,9 @@ pub fn judge_with(
     let half_open = grasp.opening_m / 2.0;
     let (hw, hd) = (gripper.hand_width_m / 2.0, gripper.finger_depth_m / 2.0);
     let t_f = gripper.finger_thickness_m;
-    let grid = |k: usize| -1.0 + 2.0 * k as f64 / (GRID - 1) as f64;
+    // Sample k of n, evenly from −1 to 1.
+    let spread = |k: usize, n: usize| -1.0 + 2.0 * k as f64 / (n - 1) as f64;
+    let grid = |k: usize| spread(k, GRID);
 
     // 1. The way in: sweep the fingertips' and palm's leading faces along the approach.
     let back = gripper.pregrasp_distance_m;
@@ -274,7 +276,7 @@ pub fn judge_with(
     // best aligned with the closing axis (the edge's normal cone).
     // Each pad's patch: every pad point within `pad_compliance_m` of its
     // first touch.
-    let pad_grid = |k: usize| -1.0 + 2.0 * k as f64 / (PAD_GRID - 1) as f64;
+    let pad_grid = |k: usize| spread(k, PAD_GRID);
     let contact = |side: f64| -> Vec<super::Hit> {
         let dir = -x * side;
         let mut hits = Vec::with_capacity(PAD_GRID * PAD_GRID);
