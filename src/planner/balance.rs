@@ -325,6 +325,9 @@ pub struct Evaluated {
     pub contact_tilt_rad: f64,
     /// The larger share of a pad hidden behind the object from the sensor.
     pub occluded: f64,
+    /// How many pads first touch with their fingertips' edge alone
+    /// ([`tips_only`]; 0 where the contacts were not checked).
+    pub tips_only: usize,
     /// The lowest corner of the swept hand over the table [m] (infinite
     /// without a table, and for windows not accepted).
     pub over_table_m: f64,
@@ -433,6 +436,7 @@ pub fn evaluate(
         verdict,
         contact_tilt_rad: 0.0,
         occluded: 0.0,
+        tips_only: 0,
         over_table_m: f64::INFINITY,
         room_m: 0.0,
     };
@@ -489,14 +493,14 @@ pub fn evaluate(
         if wide && p.verdict != Verdict::Accepted {
             p = placed(tight, margin_m);
         }
-        let (verdict, contact_tilt_rad) =
+        let (verdict, contact_tilt_rad, tips) =
             contact_checks(&p.hand, p.verdict, object, obstacles, config);
-        (Placed { verdict, ..p }, contact_tilt_rad)
+        (Placed { verdict, ..p }, contact_tilt_rad, tips)
     };
     // The margin is a preference: where the raised hand's pads no longer
     // hold (a thin disc's rounded edge, a wedge's slant), the bare clearance.
-    let (p, contact_tilt_rad) = match attempt(a.table_margin_m) {
-        (p, _) if p.raised && p.verdict != Verdict::Accepted => attempt(0.0),
+    let (p, contact_tilt_rad, tips_only) = match attempt(a.table_margin_m) {
+        (p, _, _) if p.raised && p.verdict != Verdict::Accepted => attempt(0.0),
         first => first,
     };
     // Only the ranking reads it, and it ranks accepted windows only.
@@ -518,6 +522,7 @@ pub fn evaluate(
         verdict: p.verdict,
         contact_tilt_rad,
         occluded: p.occluded,
+        tips_only,
         over_table_m,
         room_m,
     }
@@ -576,14 +581,36 @@ fn contact_checks(
     object: &[Point3<f64>],
     obstacles: &Obstacles<'_>,
     config: &PlannerConfig,
-) -> (Verdict, f64) {
+) -> (Verdict, f64, usize) {
     let a = &config.approach;
     if verdict != Verdict::Accepted || !(a.contact_depths || a.contact_tilt) {
-        return (verdict, 0.0);
+        return (verdict, 0.0, 0);
     }
     // The points under each pad, once for both contact checks.
     let pads = Pads::under(hand, object, config);
-    pad_checks(hand, verdict, &pads, obstacles, config)
+    let (verdict, tilt) = pad_checks(hand, verdict, &pads, obstacles, config);
+    (verdict, tilt, tips_only(&pads, config))
+}
+
+/// How many of the two pads first touch with their fingertips' edge
+/// alone: every point within [`PAD_COMPLIANCE_M`] of the side's outermost
+/// under the pad lies in the tips' bin (the last `search.row_step_m`).
+/// The side is widest at or below the tips there, and the pad meets it on
+/// its upper flank.
+pub fn tips_only(pads: &Pads, config: &PlannerConfig) -> usize {
+    let hd = config.gripper.finger_depth_m / 2.0;
+    let edge = -hd + config.search.row_step_m;
+    pads.sides
+        .iter()
+        .filter(|under| {
+            let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
+            let mut touching = under
+                .iter()
+                .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
+                .peekable();
+            touching.peek().is_some() && touching.all(|q| q.2 < edge)
+        })
+        .count()
 }
 
 /// [`contact_checks`] on an accepted hand, with the points under each pad
@@ -1499,6 +1526,34 @@ mod tests {
         let mut off = cfg.clone();
         off.approach.tip_flank = false;
         assert_eq!(pad_verdict(&limb, on, &off), Verdict::Accepted);
+    }
+
+    #[test]
+    fn a_pad_meeting_a_side_widest_below_its_tips_touches_with_its_tips_alone() {
+        let cfg = PlannerConfig::default();
+        let tips = |pts: &[Point3<f64>]| tips_only(&Pads::under(&HAND, pts, &cfg), &cfg);
+        // The right side bulges out most 5 mm below the fingertips (z =
+        // −0.02): the points within 2 mm of its outermost under the pad lie
+        // in the tips' last 5 mm. The left side is a wall.
+        let low = |_: f64, z: f64| Some(0.04 - (z + 0.025).powi(2) / 0.02);
+        let bulge = two_sides(low);
+        assert_eq!(tips(&bulge), 1);
+        // Both sides so.
+        let both: Vec<Point3<f64>> = bulge
+            .iter()
+            .filter(|p| p.x > 0.0)
+            .flat_map(|p| [*p, Point3::new(-p.x, p.y, p.z)])
+            .collect();
+        assert_eq!(tips(&both), 2);
+        // A wall, and a round side widest at the pads' middle, are met by
+        // the pad's face.
+        assert_eq!(tips(&two_sides(|_, _| Some(0.04))), 0);
+        assert_eq!(tips(&two_sides(|_, z| Some(0.04 - z * z / 0.08))), 0);
+        // The same bulge 1 cm higher, widest 5 mm above the tips.
+        assert_eq!(
+            tips(&two_sides(|_, z| Some(0.04 - (z + 0.015).powi(2) / 0.02))),
+            0
+        );
     }
 
     #[test]

@@ -540,6 +540,14 @@ pub struct ApproachConfig {
     pub tip_flank: bool,
     /// Ranking: score per radian of contact tilt.
     pub contact_tilt_weight: f64,
+    /// Ranking: score per pad that first touches with its fingertips' edge
+    /// alone [rad] (every seen point it meets lies in the last
+    /// `search.row_step_m` of the pad): the side is widest at or below the
+    /// tips, and the pad meets its upper flank with an edge. A low lobe
+    /// gripped so slips in the judge and drops in the rigid-body check
+    /// (docs/planner.md, the twenty-third round). Read where the contact
+    /// checks run (`contact_tilt` or `contact_depths`).
+    pub tips_weight_rad: f64,
     /// Stage G on the contacts themselves: the points each pad touches
     /// first (within 2 mm of the outermost under it) must share a depth
     /// band along the approach, give or take `search.z_diff_max_m`; a duck
@@ -603,6 +611,7 @@ impl Default for ApproachConfig {
             max_contact_tilt_rad: 0.6,
             max_contact_tilt_at_table_rad: 0.3,
             contact_tilt_weight: 0.0,
+            tips_weight_rad: 0.4,
             contact_depths: true,
             footprint_fallback: true,
             fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
@@ -647,6 +656,7 @@ impl ApproachConfig {
             max_contact_tilt_rad: 0.6,
             max_contact_tilt_at_table_rad: 0.3,
             contact_tilt_weight: 0.0,
+            tips_weight_rad: 0.0,
             contact_depths: false,
             footprint_fallback: false,
             fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
@@ -868,6 +878,7 @@ impl PlannerConfig {
             std::f64::consts::FRAC_PI_2,
         )?;
         non_negative("approach.contact_tilt_weight", a.contact_tilt_weight, 100.0)?;
+        non_negative("approach.tips_weight_rad", a.tips_weight_rad, 100.0)?;
         positive(
             "approach.fallback_max_contact_tilt_rad",
             a.fallback_max_contact_tilt_rad,

@@ -450,6 +450,7 @@ fn search_target(
                 + a.level_weight_rad * slope
                 + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
                 + a.contact_tilt_weight * e.contact_tilt_rad
+                + a.tips_weight_rad * e.tips_only as f64
                 + a.occluded_weight_rad * e.occluded
                 + a.table_weight_rad * near_table(e.over_table_m)
                 + a.room_weight_rad * (1.0 - e.room_m / balance::ROOM_CAP_M).max(0.0);
