@@ -594,21 +594,25 @@ fn contact_checks(
 
 /// How many of the two pads first touch with their fingertips' edge
 /// alone: every point within [`PAD_COMPLIANCE_M`] of the side's outermost
-/// under the pad lies in the tips' bin (the last `search.row_step_m`).
+/// under the pad lies in the tips' bin (the last `search.row_step_m`),
+/// while the side goes on up the pad, receding, for at least another bin.
 /// The side is widest at or below the tips there, and the pad meets it on
-/// its upper flank.
+/// its upper flank. A side no taller than the tips' two bins (a flat
+/// disc's edge) is met where it is, with nothing higher to meet instead.
 pub fn tips_only(pads: &Pads, config: &PlannerConfig) -> usize {
     let hd = config.gripper.finger_depth_m / 2.0;
-    let edge = -hd + config.search.row_step_m;
+    let step = config.search.row_step_m;
+    let edge = -hd + step;
     pads.sides
         .iter()
         .filter(|under| {
             let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
+            let high = under.iter().map(|q| q.2).fold(f64::NEG_INFINITY, f64::max);
             let mut touching = under
                 .iter()
                 .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
                 .peekable();
-            touching.peek().is_some() && touching.all(|q| q.2 < edge)
+            high >= edge + step && touching.peek().is_some() && touching.all(|q| q.2 < edge)
         })
         .count()
 }
@@ -1549,6 +1553,10 @@ mod tests {
         // the pad's face.
         assert_eq!(tips(&two_sides(|_, _| Some(0.04))), 0);
         assert_eq!(tips(&two_sides(|_, z| Some(0.04 - z * z / 0.08))), 0);
+        // A side no taller than 9 mm, widest at the tips (a flat disc's
+        // rounded edge): there is nothing higher up the pad to meet instead.
+        let short = two_sides(|y, z| (z < -0.011).then(|| low(y, z)).flatten());
+        assert_eq!(tips(&short), 0);
         // The same bulge 1 cm higher, widest 5 mm above the tips.
         assert_eq!(
             tips(&two_sides(|_, z| Some(0.04 - (z + 0.015).powi(2) / 0.02))),

@@ -542,8 +542,9 @@ pub struct ApproachConfig {
     pub contact_tilt_weight: f64,
     /// Ranking: score per pad that first touches with its fingertips' edge
     /// alone [rad] (every seen point it meets lies in the last
-    /// `search.row_step_m` of the pad): the side is widest at or below the
-    /// tips, and the pad meets its upper flank with an edge. A low lobe
+    /// `search.row_step_m` of the pad, while the side goes on up the pad
+    /// for another bin): the side is widest at or below the tips, and the
+    /// pad meets its upper flank with an edge. A low lobe
     /// gripped so slips in the judge and drops in the rigid-body check
     /// (docs/planner.md, the twenty-third round). Read where the contact
     /// checks run (`contact_tilt` or `contact_depths`).
