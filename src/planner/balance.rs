@@ -326,7 +326,8 @@ pub struct Evaluated {
     /// The larger share of a pad hidden behind the object from the sensor.
     pub occluded: f64,
     /// How many pads first touch with their fingertips' edge alone
-    /// ([`tips_only`]; 0 where the contacts were not checked).
+    /// ([`tips_only`]; 0 where the contacts were not checked, and when
+    /// `approach.tips_weight_rad` is 0 — the ranking is its only reader).
     pub tips_only: usize,
     /// The lowest corner of the swept hand over the table [m] (infinite
     /// without a table, and for windows not accepted).
@@ -589,7 +590,13 @@ fn contact_checks(
     // The points under each pad, once for both contact checks.
     let pads = Pads::under(hand, object, config);
     let (verdict, tilt) = pad_checks(hand, verdict, &pads, obstacles, config);
-    (verdict, tilt, tips_only(&pads, config))
+    // Only the ranking reads it.
+    let tips = if a.tips_weight_rad > 0.0 {
+        tips_only(&pads, config)
+    } else {
+        0
+    };
+    (verdict, tilt, tips)
 }
 
 /// How many of the two pads first touch with their fingertips' edge
@@ -606,13 +613,9 @@ pub fn tips_only(pads: &Pads, config: &PlannerConfig) -> usize {
     pads.sides
         .iter()
         .filter(|under| {
-            let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
             let high = under.iter().map(|q| q.2).fold(f64::NEG_INFINITY, f64::max);
-            let mut touching = under
-                .iter()
-                .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
-                .peekable();
-            high >= edge + step && touching.peek().is_some() && touching.all(|q| q.2 < edge)
+            let (n, _, palm_most) = first_touch(under);
+            high >= edge + step && n > 0 && palm_most < edge
         })
         .count()
 }
@@ -790,22 +793,27 @@ const FLANK_NOISE_M: f64 = 0.0005;
 pub fn contact_depth_gap(pads: &Pads) -> Option<f64> {
     let mut ranges = [(0.0, 0.0); 2];
     for (under, range) in pads.sides.iter().zip(&mut ranges) {
-        let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
-        let touching: Vec<_> = under
-            .iter()
-            .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
-            .collect();
-        if touching.len() < 2 {
+        let (n, lo, hi) = first_touch(under);
+        if n < 2 {
             return None;
         }
-        *range = touching
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
-                (lo.min(q.2), hi.max(q.2))
-            });
+        *range = (lo, hi);
     }
     let [a, b] = ranges;
     Some((a.0.max(b.0) - a.1.min(b.1)).max(0.0))
+}
+
+/// Where a pad first touches the points `under` it: how many lie within
+/// [`PAD_COMPLIANCE_M`] of the outermost, and their depth range along the
+/// approach (empty, `(0, ∞, −∞)`, when there are none).
+fn first_touch(under: &[(f64, f64, f64)]) -> (usize, f64, f64) {
+    let top = under.iter().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
+    under
+        .iter()
+        .filter(|q| q.0 >= top - PAD_COMPLIANCE_M)
+        .fold((0, f64::INFINITY, f64::NEG_INFINITY), |(n, lo, hi), q| {
+            (n + 1, lo.min(q.2), hi.max(q.2))
+        })
 }
 
 /// How far a pad presses in past its first touch: the points within this
