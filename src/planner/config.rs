@@ -484,6 +484,18 @@ pub struct ApproachConfig {
     /// vertical [rad]: from above, the lift pulls along the approach and the
     /// arm stays clear of the table.
     pub tilt_weight_rad: f64,
+    /// Ranking: more score per unit of that (1 − cos) for an object no
+    /// taller over the table than `gripper.finger_depth_m`, fading
+    /// linearly to none at `low_tilt_fade` finger depths [rad]. In the
+    /// rigid-body check, graspd's tilted grasps were lifted less often
+    /// than the baseline's grasps from above on the same episodes, on five
+    /// of six seeds. Counted for tall objects too, the judge lost standing
+    /// built-ins and YCB objects (docs/planner.md, the twenty-fourth
+    /// round).
+    pub low_tilt_weight_rad: f64,
+    /// Where `low_tilt_weight_rad` has faded out, as a multiple of the
+    /// finger depth (more than 1, at most 10).
+    pub low_tilt_fade: f64,
     /// Ranking: score per metre of gravity's lever about the closing line
     /// (the horizontal offset of the footprint's centre from it), which the
     /// pads' torsional friction must carry when lifting [rad/m].
@@ -602,6 +614,8 @@ impl Default for ApproachConfig {
             z_diff_weight_rad: 0.05,
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
+            low_tilt_weight_rad: 4.0,
+            low_tilt_fade: 3.0,
             level_weight_rad: 0.3,
             width_weight_rad: 0.4,
             square_weight_rad: 1.0,
@@ -647,6 +661,8 @@ impl ApproachConfig {
             z_diff_weight_rad: 0.0,
             unseen_weight_rad: 0.0,
             tilt_weight_rad: 0.0,
+            low_tilt_weight_rad: 0.0,
+            low_tilt_fade: 3.0,
             level_weight_rad: 0.0,
             width_weight_rad: 0.0,
             square_weight_rad: 0.0,
@@ -847,6 +863,14 @@ impl PlannerConfig {
         non_negative("approach.z_diff_weight_rad", a.z_diff_weight_rad, 100.0)?;
         non_negative("approach.unseen_weight_rad", a.unseen_weight_rad, 100.0)?;
         non_negative("approach.tilt_weight_rad", a.tilt_weight_rad, 100.0)?;
+        non_negative("approach.low_tilt_weight_rad", a.low_tilt_weight_rad, 100.0)?;
+        if !(a.low_tilt_fade > 1.0 && a.low_tilt_fade <= 10.0) {
+            return Err(out_of_range(
+                "approach.low_tilt_fade",
+                a.low_tilt_fade,
+                "must be more than 1 and at most 10 (a multiple of gripper.finger_depth_m)",
+            ));
+        }
         non_negative("approach.unseen_opening", a.unseen_opening, 10.0)?;
         non_negative("approach.tight_fit_room_m", a.tight_fit_room_m, 0.1)?;
         non_negative(

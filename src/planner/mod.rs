@@ -369,6 +369,8 @@ fn search_target(
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
     let mass_centre = footprint.map_or(centroid, |f| f.centre);
     let lever_part = lever_share(&info.extent_m, config.approach.lever_full_volume_m3);
+    let tilt_weight = config.approach.tilt_weight_rad
+        + config.approach.low_tilt_weight_rad * low_share(target, table, up, config);
     let shadow = config
         .approach
         .occlusion_check
@@ -446,7 +448,7 @@ fn search_target(
                 + a.lever_weight_rad_per_m * lever_part * lever
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
-                + a.tilt_weight_rad * tilt
+                + tilt_weight * tilt
                 + a.level_weight_rad * slope
                 + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
                 + a.contact_tilt_weight * e.contact_tilt_rad
@@ -976,6 +978,35 @@ fn object_info(
 /// below it. Gravity's torque about the closing line grows with the mass;
 /// a light toy gripped off its middle does not turn in the pads, and its
 /// middle is where its limbs stick out under the fingertips.
+/// How much of `approach.low_tilt_weight_rad` counts for `target`: all of
+/// it up to a finger depth over the table, none from `low_tilt_fade`
+/// finger depths, linearly between.
+fn low_share(
+    target: &[Point3<f64>],
+    table: Option<&geom::Plane>,
+    up: &Vector3<f64>,
+    config: &PlannerConfig,
+) -> f64 {
+    let a = &config.approach;
+    if a.low_tilt_weight_rad <= 0.0 {
+        return 0.0;
+    }
+    let height = match table {
+        Some(t) => target.iter().map(|p| t.distance(p)).fold(0.0, f64::max),
+        None => {
+            let (lo, hi) = target
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    let h = p.coords.dot(up);
+                    (lo.min(h), hi.max(h))
+                });
+            (hi - lo).max(0.0)
+        }
+    };
+    let depth = config.gripper.finger_depth_m;
+    ((a.low_tilt_fade * depth - height) / ((a.low_tilt_fade - 1.0) * depth)).clamp(0.0, 1.0)
+}
+
 fn lever_share(extent_m: &[f64; 3], full_m3: f64) -> f64 {
     if full_m3 > 0.0 {
         (extent_m.iter().product::<f64>() / full_m3).min(1.0)
@@ -1206,6 +1237,41 @@ mod tests {
         assert!((teddy - 0.171).abs() < 1e-3, "{teddy}");
         // Off: all of it, however small.
         assert_eq!(lever_share(&[0.01, 0.01, 0.01], 0.0), 1.0);
+    }
+
+    #[test]
+    fn the_low_tilt_weight_counts_in_full_for_a_low_object_and_fades_out_with_height() {
+        // The table 2 cm above the world's origin; a column of points from
+        // it up to `h` over it.
+        let table = geom::Plane {
+            normal: Unit::new_normalize(Vector3::z()),
+            offset: 0.02,
+        };
+        let column = |h: f64| -> Vec<Point3<f64>> {
+            (0..=10)
+                .map(|k| Point3::new(0.4, 0.0, 0.02 + h * k as f64 / 10.0))
+                .collect()
+        };
+        let mut config = PlannerConfig::default();
+        config.approach.low_tilt_weight_rad = 4.0;
+        config.approach.low_tilt_fade = 3.0;
+        config.gripper.finger_depth_m = 0.04;
+        let up = Vector3::z();
+        let share =
+            |h: f64, table: Option<&geom::Plane>| low_share(&column(h), table, &up, &config);
+        // Up to a finger depth (4 cm): all of it.
+        assert_eq!(share(0.03, Some(&table)), 1.0);
+        assert_eq!(share(0.04, Some(&table)), 1.0);
+        // Halfway to three finger depths (8 cm over the table): half.
+        assert!((share(0.08, Some(&table)) - 0.5).abs() < 1e-9);
+        // From 12 cm: none.
+        assert!(share(0.12, Some(&table)) < 1e-12);
+        assert_eq!(share(0.2, Some(&table)), 0.0);
+        // Without a table, the points' own extent along up.
+        assert!((share(0.08, None) - 0.5).abs() < 1e-9);
+        // Off: nothing, however low.
+        config.approach.low_tilt_weight_rad = 0.0;
+        assert_eq!(low_share(&column(0.01), Some(&table), &up, &config), 0.0);
     }
 
     #[test]

@@ -1458,9 +1458,12 @@ mod tests {
         // the grasps that stay clear.
         // The stricter contact-tilt limit on the table's clearance is held
         // off in both, so that only the table term differs: it refuses
-        // some of the same low grasps the term ranks down.
+        // some of the same low grasps the term ranks down. So is the
+        // weight on tilted frames for low objects, which already prefers
+        // the grasps from above that the term ranks first.
         let mut base = PlannerConfig::default();
         base.approach.max_contact_tilt_at_table_rad = base.approach.max_contact_tilt_rad;
+        base.approach.low_tilt_weight_rad = 0.0;
         let mut flat = base.clone();
         flat.approach.table_weight_rad = 0.0;
         let with = held_under_arm_error("toys", 40, &base);
@@ -1549,10 +1552,15 @@ mod tests {
         // A mug's handle stands a finger's thickness beside many grips
         // that clear it as planned; an arm 3 mm / 1.5° off (σ) lands the
         // finger on it. Ranking by the room around the fingers prefers
-        // the grips with space to spare.
-        let mut cramped = PlannerConfig::default();
+        // the grips with space to spare. The weight on tilted frames for
+        // low objects is off in both: with it on, these 100 mugs are held
+        // 96 times with the room term and 96 without (the twenty-fourth
+        // round), so the room term is measured on its own here.
+        let mut base = PlannerConfig::default();
+        base.approach.low_tilt_weight_rad = 0.0;
+        let mut cramped = base.clone();
         cramped.approach.room_weight_rad = 0.0;
-        let with = held_under_arm_error("mugs", 100, &PlannerConfig::default());
+        let with = held_under_arm_error("mugs", 100, &base);
         let without = held_under_arm_error("mugs", 100, &cramped);
         assert!(
             with > without,
