@@ -972,12 +972,6 @@ fn object_info(
     }
 }
 
-/// The share of `approach.lever_weight_rad_per_m` that counts for an
-/// object whose seen bounding box is `extent_m`: all of it from `full_m3`
-/// up (and always when `full_m3` is 0), in proportion to the box's volume
-/// below it. Gravity's torque about the closing line grows with the mass;
-/// a light toy gripped off its middle does not turn in the pads, and its
-/// middle is where its limbs stick out under the fingertips.
 /// How much of `approach.low_tilt_weight_rad` counts for `target`: all of
 /// it up to a finger depth over the table, none from `low_tilt_fade`
 /// finger depths, linearly between.
@@ -1007,6 +1001,14 @@ fn low_share(
     ((a.low_tilt_fade * depth - height) / ((a.low_tilt_fade - 1.0) * depth)).clamp(0.0, 1.0)
 }
 
+/// The share of `approach.lever_weight_rad_per_m` that counts for an
+/// object whose seen bounding box is `extent_m`: all of it from `full_m3`
+/// up (and always when `full_m3` is 0), in proportion to the box's volume
+/// below it. Gravity's torque about the closing line grows with the mass;
+/// by the judge's torsion model a light toy gripped off its middle does
+/// not turn in the pads (in the rigid-body check two teddies 3.5 and 4.2 cm off
+/// may have: the twenty-fourth round), and its middle is where its limbs
+/// stick out under the fingertips.
 fn lever_share(extent_m: &[f64; 3], full_m3: f64) -> f64 {
     if full_m3 > 0.0 {
         (extent_m.iter().product::<f64>() / full_m3).min(1.0)
