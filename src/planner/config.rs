@@ -975,6 +975,17 @@ mod tests {
     }
 
     #[test]
+    fn a_low_tilt_fade_of_one_finger_depth_or_less_is_refused_by_name() {
+        // The fade divides by (fade − 1): at 1 or below it has no width.
+        for fade in ["1.0", "0.5", "11.0"] {
+            let e = PlannerConfig::from_toml(&format!("[approach]\nlow_tilt_fade = {fade}\n"))
+                .unwrap_err();
+            assert!(e.to_string().contains("approach.low_tilt_fade"), "{e}");
+        }
+        assert!(PlannerConfig::from_toml("[approach]\nlow_tilt_fade = 1.5\n").is_ok());
+    }
+
+    #[test]
     fn partial_file_keeps_other_defaults() {
         let c = PlannerConfig::from_toml("[gripper]\nmax_opening_m = 0.085\n").unwrap();
         assert_eq!(c.gripper.max_opening_m, 0.085);

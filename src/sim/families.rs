@@ -1459,8 +1459,9 @@ mod tests {
         // The stricter contact-tilt limit on the table's clearance is held
         // off in both, so that only the table term differs: it refuses
         // some of the same low grasps the term ranks down. So is the
-        // weight on tilted frames for low objects, which already prefers
-        // the grasps from above that the term ranks first.
+        // weight on tilted frames for low objects: with it on, these 40
+        // toys are held 34 times with the table term and 34 without (the
+        // twenty-fourth round).
         let mut base = PlannerConfig::default();
         base.approach.max_contact_tilt_at_table_rad = base.approach.max_contact_tilt_rad;
         base.approach.low_tilt_weight_rad = 0.0;
