@@ -587,6 +587,16 @@ pub struct ApproachConfig {
     /// limits applied (`max_contact_tilt_at_table_rad` where the pads sit
     /// on the table's clearance, as the fallback's mostly do).
     pub fallback_max_contact_tilt_rad: f64,
+    /// The largest gap between the depths where the two pads first touch
+    /// (`contact_depths`) the footprint fallback is answered with [m], in
+    /// its lenient pass with `fallback_max_contact_tilt_rad`. The windows'
+    /// limit is `search.z_diff_max_m`; a teddy lying on its back, seen
+    /// from above, meets one pad with an arm 14 mm over the other's body
+    /// and has no accepted window, where the naive planner's hand lifts it
+    /// in the rigid-body check (the twenty-fifth round). Contacts at two
+    /// depths turn the object about the fingers' width until they line
+    /// up; no grasp never holds.
+    pub fallback_max_z_diff_m: f64,
 }
 
 impl Default for ApproachConfig {
@@ -630,6 +640,7 @@ impl Default for ApproachConfig {
             contact_depths: true,
             footprint_fallback: true,
             fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
+            fallback_max_z_diff_m: 0.03,
         }
     }
 }
@@ -677,6 +688,7 @@ impl ApproachConfig {
             contact_depths: false,
             footprint_fallback: false,
             fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
+            fallback_max_z_diff_m: 0.03,
         }
     }
 }
@@ -909,6 +921,11 @@ impl PlannerConfig {
             a.fallback_max_contact_tilt_rad,
             std::f64::consts::FRAC_PI_2,
         )?;
+        positive(
+            "approach.fallback_max_z_diff_m",
+            a.fallback_max_z_diff_m,
+            1.0,
+        )?;
         let n = &self.next_view;
         positive("next_view.distance_m", n.distance_m, 100.0)?;
         positive("next_view.plane_threshold_m", n.plane_threshold_m, 0.2)?;
@@ -972,6 +989,15 @@ mod tests {
             e.to_string().contains("approach.lever_full_volume_m3"),
             "{e}"
         );
+        for gap in ["0.0", "-0.01", "2.0"] {
+            let e =
+                PlannerConfig::from_toml(&format!("[approach]\nfallback_max_z_diff_m = {gap}\n"))
+                    .unwrap_err();
+            assert!(
+                e.to_string().contains("approach.fallback_max_z_diff_m"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -523,6 +523,10 @@ fn footprint_fallback(
         let limit = config.approach.fallback_max_contact_tilt_rad;
         lenient.approach.max_contact_tilt_rad = limit;
         lenient.approach.max_contact_tilt_at_table_rad = limit;
+        lenient.search.z_diff_max_m = config
+            .approach
+            .fallback_max_z_diff_m
+            .max(config.search.z_diff_max_m);
         let high = place(&lenient);
         lenient.approach.table_margin_m = 0.0;
         let low = place(&lenient);
@@ -1274,6 +1278,67 @@ mod tests {
         // Off: nothing, however low.
         config.approach.low_tilt_weight_rad = 0.0;
         assert_eq!(low_share(&column(0.01), Some(&table), &up, &config), 0.0);
+    }
+
+    #[test]
+    fn the_footprint_fallback_takes_contacts_at_two_depths_up_to_its_own_limit() {
+        // A bar 4 cm across, 8 cm long and 3 cm tall, leaning 0.3 along its
+        // short side (a parallelogram across it) on the table at z = 0,
+        // every face seen. Closing across it from above, one pad first
+        // touches the bottom of its face and the other the top of its own:
+        // 2–3 cm apart along the approach, over the windows' 8 mm.
+        let (half_x, half_y, height, lean) = (0.02, 0.04, 0.03, 0.6);
+        let step = 0.002;
+        let grid = |a: f64, b: f64| {
+            let n = ((b - a) / step).round() as usize;
+            (0..=n).map(move |k| a + (b - a) * k as f64 / n as f64)
+        };
+        let at = |x: f64, y: f64, z: f64| Point3::new(0.4 + x + lean * z, y, z);
+        let mut target = Vec::new();
+        for y in grid(-half_y, half_y) {
+            for z in grid(0.0, height) {
+                target.push(at(-half_x, y, z));
+                target.push(at(half_x, y, z));
+            }
+            for x in grid(-half_x, half_x) {
+                target.push(at(x, y, height));
+            }
+        }
+        for x in grid(-half_x, half_x) {
+            for z in grid(0.0, height) {
+                target.push(at(x, -half_y, z));
+                target.push(at(x, half_y, z));
+            }
+        }
+        let table = geom::Plane {
+            normal: Unit::new_normalize(Vector3::z()),
+            offset: 0.0,
+        };
+        let sensor = Point3::new(0.1, 0.0, 0.6);
+        let fallback = |config: &PlannerConfig| {
+            let mut d = Diagnostics::default();
+            let s = search_target(
+                &target,
+                &target,
+                Some(&table),
+                &sensor,
+                &Vector3::z(),
+                0,
+                Segmentation::Table,
+                config,
+                &mut d,
+            )
+            .expect("the bar has an object frame");
+            footprint_fallback(&s.frames, &s.near, Some(&table), config)
+        };
+        let config = PlannerConfig::default();
+        assert!(config.approach.fallback_max_z_diff_m > 0.025);
+        let fb = fallback(&config).expect("held within the fallback's own limit");
+        assert!((0.05..0.065).contains(&fb.width_m), "{}", fb.width_m);
+        // Held to the windows' limit, the same hand is refused.
+        let mut limited = config.clone();
+        limited.approach.fallback_max_z_diff_m = config.search.z_diff_max_m;
+        assert!(fallback(&limited).is_none());
     }
 
     #[test]
