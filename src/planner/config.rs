@@ -32,6 +32,7 @@ impl PlannerConfig {
         c.isolate.table_margin_m = Some(c.isolate.ransac_threshold_m);
         c.isolate.min_cluster_points = 80;
         c.isolate.min_object_extent_m = 0.02;
+        c.isolate.outline_extent = false;
         c.isolate.min_object_height_m = 0.0;
         c.isolate.min_object_rise_m = 0.0;
         c.isolate.hidden_support = false;
@@ -142,6 +143,13 @@ pub struct IsolateConfig {
     /// Least extent along the second principal axis [m]: slivers (a cable,
     /// a picture frame's edge) are not objects to grasp.
     pub min_object_extent_m: f64,
+    /// `min_object_extent_m` is held against the cluster's outline: the
+    /// extent of its voxels' centroids plus one `voxel_size_m`. A voxel's
+    /// centroid lies inside the object's outline, up to half a voxel in
+    /// on each side, so a toy brick 10 mm wide, seen from above, measured
+    /// 6–8 mm across its voxels and was `no_object` (sim-bench bricks,
+    /// seed 88 at rest). The paper measures the centroids.
+    pub outline_extent: bool,
     /// Highest point above the table still taken as part of an object [m].
     pub max_object_height_m: f64,
     /// Reach: the farthest an object's centroid may be from the sensor [m].
@@ -199,6 +207,7 @@ impl Default for IsolateConfig {
             min_cluster_points: 20,
             max_object_extent_m: 0.40,
             min_object_extent_m: 0.01,
+            outline_extent: true,
             max_object_height_m: 0.50,
             max_object_distance_m: 1.5,
             support_gap_m: 0.03,

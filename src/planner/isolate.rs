@@ -641,7 +641,12 @@ fn is_object_sized(cluster: &[usize], voxels: &[(Point3<f64>, u64)], cfg: &Isola
     }
     let pts: Vec<Point3<f64>> = cluster.iter().map(|&i| voxels[i].0).collect();
     let e = extents_of(&pts);
-    e[0] <= cfg.max_object_extent_m && e[1] >= cfg.min_object_extent_m
+    let outline = if cfg.outline_extent {
+        cfg.voxel_size_m
+    } else {
+        0.0
+    };
+    e[0] <= cfg.max_object_extent_m && e[1] + outline >= cfg.min_object_extent_m
 }
 
 /// The candidates in `target.select` order, at most `target.candidates`.
@@ -942,6 +947,36 @@ mod tests {
             a.sort();
             b.sort();
             assert_eq!(a, b, "trial {trial}, tolerance {tol}");
+        }
+    }
+
+    #[test]
+    fn a_brick_one_centimetre_wide_is_object_sized_by_its_outline() {
+        // The top of a brick 30 × 10 mm, seen 1 mm apart, at three offsets
+        // against the 4 mm voxel grid: its voxels' centroids span 7–8 mm
+        // across it, under the least extent of 1 cm.
+        let cfg = IsolateConfig::default();
+        assert_eq!((cfg.min_object_extent_m, cfg.voxel_size_m), (0.01, 0.004));
+        for offset in [0.0003, 0.0011, 0.0027] {
+            let top: Vec<Point3<f64>> = (0..=30)
+                .flat_map(|i| {
+                    (0..=10).map(move |j| {
+                        Point3::new(i as f64 * 0.001, offset + j as f64 * 0.001, 0.011)
+                    })
+                })
+                .collect();
+            let voxels = voxel_grid(&top, cfg.voxel_size_m);
+            let cluster: Vec<usize> = (0..voxels.len()).collect();
+            assert!(cluster.len() >= cfg.min_cluster_points as usize);
+            let pts: Vec<Point3<f64>> = voxels.iter().map(|v| v.0).collect();
+            let across = extents_of(&pts)[1];
+            assert!(across < cfg.min_object_extent_m, "{offset}: {across}");
+            assert!(is_object_sized(&cluster, &voxels, &cfg), "{offset}");
+            let centroids = IsolateConfig {
+                outline_extent: false,
+                ..cfg.clone()
+            };
+            assert!(!is_object_sized(&cluster, &voxels, &centroids), "{offset}");
         }
     }
 
