@@ -597,9 +597,10 @@ pub struct ApproachConfig {
     /// on the table's clearance, as the fallback's mostly do).
     pub fallback_max_contact_tilt_rad: f64,
     /// The largest gap between the depths where the two pads first touch
-    /// (`contact_depths`) the footprint fallback is answered with [m], in
-    /// its lenient pass with `fallback_max_contact_tilt_rad`. The windows'
-    /// limit is `search.z_diff_max_m`; a teddy lying on its back, seen
+    /// (`contact_depths`) the footprint fallback is answered with [m],
+    /// tried only where its lenient pass (`fallback_max_contact_tilt_rad`)
+    /// finds no hand at either height within the windows' limit,
+    /// `search.z_diff_max_m`, so no hand answered before moves. A teddy lying on its back, seen
     /// from above, meets one pad with an arm 14 mm over the other's body
     /// and has no accepted window, where the naive planner's hand lifts it
     /// in the rigid-body check (the twenty-fifth round). Contacts at two

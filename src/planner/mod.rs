@@ -518,22 +518,29 @@ fn footprint_fallback(
     let (mut hand, mut verdict, mut contact_tilt_rad) = place(config);
     if verdict != Verdict::Accepted && config.approach.fallback_max_contact_tilt_rad > 0.0 {
         // … else, the last resort before `no_grasp`, with its own
-        // contact-tilt limit: at both heights, the less slanted.
-        let mut lenient = config.clone();
-        let limit = config.approach.fallback_max_contact_tilt_rad;
-        lenient.approach.max_contact_tilt_rad = limit;
-        lenient.approach.max_contact_tilt_at_table_rad = limit;
-        lenient.search.z_diff_max_m = config
-            .approach
-            .fallback_max_z_diff_m
-            .max(config.search.z_diff_max_m);
-        let high = place(&lenient);
-        lenient.approach.table_margin_m = 0.0;
-        let low = place(&lenient);
-        let best = [high, low]
-            .into_iter()
-            .filter(|(_, v, _)| *v == Verdict::Accepted)
-            .min_by(|a, b| a.2.total_cmp(&b.2));
+        // contact-tilt limit: at both heights, the less slanted; and only
+        // where neither height passes the windows' contact depths, with
+        // the fallback's own limit on those, so that no hand the tilt
+        // alone let through moves.
+        let lenient_at = |z_diff_max_m: f64| {
+            let mut lenient = config.clone();
+            let limit = config.approach.fallback_max_contact_tilt_rad;
+            lenient.approach.max_contact_tilt_rad = limit;
+            lenient.approach.max_contact_tilt_at_table_rad = limit;
+            lenient.search.z_diff_max_m = z_diff_max_m;
+            let high = place(&lenient);
+            lenient.approach.table_margin_m = 0.0;
+            let low = place(&lenient);
+            [high, low]
+                .into_iter()
+                .filter(|(_, v, _)| *v == Verdict::Accepted)
+                .min_by(|a, b| a.2.total_cmp(&b.2))
+        };
+        let windows_limit = config.search.z_diff_max_m;
+        let best = lenient_at(windows_limit).or_else(|| {
+            let own = config.approach.fallback_max_z_diff_m;
+            (own > windows_limit).then(|| lenient_at(own)).flatten()
+        });
         if let Some(b) = best {
             (hand, verdict, contact_tilt_rad) = b;
         }
