@@ -600,12 +600,12 @@ pub struct ApproachConfig {
     /// (`contact_depths`) the footprint fallback is answered with [m],
     /// tried only where its lenient pass (`fallback_max_contact_tilt_rad`)
     /// finds no hand at either height within the windows' limit,
-    /// `search.z_diff_max_m`, so no hand answered before moves. A teddy lying on its back, seen
-    /// from above, meets one pad with an arm 14 mm over the other's body
-    /// and has no accepted window, where the naive planner's hand lifts it
-    /// in the rigid-body check (the twenty-fifth round). Contacts at two
-    /// depths turn the object about the fingers' width until they line
-    /// up; no grasp never holds.
+    /// `search.z_diff_max_m`, so no hand answered before moves. A teddy
+    /// lying on its back, seen from above, meets one pad with an arm 14 mm
+    /// over the other's body and has no accepted window, where the naive
+    /// planner's hand lifts it in the rigid-body check (the twenty-fifth
+    /// round). Contacts at two depths turn the object about the fingers'
+    /// width until they line up; no grasp never holds.
     pub fallback_max_z_diff_m: f64,
 }
 

@@ -1289,11 +1289,12 @@ mod tests {
 
     #[test]
     fn the_footprint_fallback_takes_contacts_at_two_depths_up_to_its_own_limit() {
-        // A bar 4 cm across, 8 cm long and 3 cm tall, leaning 0.3 along its
+        // A bar 4 cm across, 8 cm long and 3 cm tall, leaning 0.6 along its
         // short side (a parallelogram across it) on the table at z = 0,
         // every face seen. Closing across it from above, one pad first
-        // touches the bottom of its face and the other the top of its own:
-        // 2–3 cm apart along the approach, over the windows' 8 mm.
+        // touches the bottom of its face (as low as the table clearance
+        // lets it) and the other the top of its own: 14–20 mm apart along
+        // the approach, over the windows' 8 mm.
         let (half_x, half_y, height, lean) = (0.02, 0.04, 0.03, 0.6);
         let step = 0.002;
         let grid = |a: f64, b: f64| {
