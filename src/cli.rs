@@ -205,6 +205,12 @@ enum Command {
         /// pose, often on a point or an edge.
         #[arg(long)]
         at_rest: bool,
+        /// For `--families`: play episodes from this one (counting from 0)
+        /// to `--poses`, the ones before drawn but not played, so that one
+        /// episode of a seed (`--first-episode 87 --poses 88`, the number
+        /// `GRASPD_BENCH_DEBUG` prints) replays as it ran in the full run.
+        #[arg(long, default_value_t = 0)]
+        first_episode: usize,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
         /// table of graspd / the baseline per family and seed and the sums,
@@ -392,6 +398,7 @@ pub fn main() -> ExitCode {
             judge_physics,
             dynamics,
             at_rest,
+            first_episode,
             seeds,
             json,
         } => match (families, config) {
@@ -406,12 +413,16 @@ pub fn main() -> ExitCode {
                     physics: judge_physics,
                     dynamics,
                     at_rest,
+                    first: first_episode,
                 },
                 config.as_deref(),
                 json,
             ),
             (None, _) if dynamics => Err(
                 "--dynamics: applies with --families; the arm benchmark has no rigid-body check".into(),
+            ),
+            (None, _) if first_episode > 0 => Err(
+                "--first-episode: applies with --families; the arm benchmark plays every pose".into(),
             ),
             (None, _) if at_rest => Err(
                 "--at-rest: applies with --families; the arm benchmark's objects stand on flat bases".into(),
@@ -571,6 +582,8 @@ struct Conditions<'a> {
     physics: crate::sim::judge::Physics,
     dynamics: bool,
     at_rest: bool,
+    /// Episodes before it are drawn, not played.
+    first: usize,
 }
 
 fn run_families(
@@ -588,7 +601,13 @@ fn run_families(
         physics,
         dynamics,
         at_rest,
+        first,
     } = conditions;
+    if first >= episodes {
+        return Err(format!(
+            "--first-episode {first}: must be under --poses ({episodes}), the episodes drawn"
+        ));
+    }
     let config = load_config(config)?;
     let hand = match judge_hand {
         Some(p) => Some(
@@ -625,6 +644,7 @@ fn run_families(
                     physics,
                     dynamics,
                     at_rest,
+                    first,
                 },
             )
         })

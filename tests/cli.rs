@@ -1170,3 +1170,39 @@ fn sim_bench_settles_a_mesh_that_parry_cannot_decompose_at_first() {
     let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(rows[0]["episodes"].as_u64(), Some(15), "{out}");
 }
+
+/// `--first-episode` replays the episodes from that one on, counting only
+/// those; one at or past `--poses` is refused with both flags named.
+#[test]
+fn sim_bench_replays_from_a_later_episode_and_refuses_one_past_the_last() {
+    let row = sim_bench_json(&[
+        "--families",
+        "blocks",
+        "--poses",
+        "3",
+        "--seed",
+        "5",
+        "--first-episode",
+        "2",
+    ])[0]
+        .clone();
+    assert_eq!(row["episodes"].as_u64(), Some(1), "{row}");
+    let (ok, _, err) = graspd(&[
+        "sim-bench",
+        "--families",
+        "blocks",
+        "--poses",
+        "3",
+        "--first-episode",
+        "3",
+    ]);
+    assert!(
+        !ok && err.contains("--first-episode 3") && err.contains("--poses (3)"),
+        "{err}"
+    );
+    let (ok, _, err) = graspd(&["sim-bench", "--first-episode", "1"]);
+    assert!(
+        !ok && err.contains("--first-episode: applies with --families"),
+        "{err}"
+    );
+}

@@ -180,6 +180,10 @@ pub struct Execution<'a> {
     /// poses of pebbles, toys and lying objects are often on a point or an
     /// edge.
     pub at_rest: bool,
+    /// Episodes before this one are drawn (the same objects, poses and
+    /// cameras as in a full run) but not played: one episode of a seed
+    /// replays without the ones before it. The row counts the played ones.
+    pub first: usize,
 }
 
 /// The kinds of frame a grasp comes from, as [`approach_kind`] names them.
@@ -677,6 +681,7 @@ pub fn run(
         physics,
         dynamics,
         at_rest,
+        first,
     } = *execution;
     let actual = hand.unwrap_or(&config.gripper);
     let judge = |scene: &Scene, g: &Grasp| judge_with(scene, g, actual, &physics);
@@ -695,7 +700,7 @@ pub fn run(
         );
         let mut row = FamilyRow {
             family: family.clone(),
-            episodes,
+            episodes: episodes.saturating_sub(first),
             held_1: 0,
             held_2: 0,
             grasped: 0,
@@ -714,6 +719,14 @@ pub fn run(
             let (shape, label) = object(family, k, &mut rng, &ycb)?;
             let xy = [uniform(&mut rng, 0.3, 0.5), uniform(&mut rng, -0.2, 0.2)];
             let yaw = rng.unit() * std::f64::consts::TAU;
+            // Building and settling the scene draw nothing: the camera's
+            // draws may come first, and a skipped episode stops after them.
+            let distance = uniform(&mut rng, 0.45, 0.9);
+            let elevation = uniform(&mut rng, 25.0, 80.0).to_radians();
+            let azimuth = rng.unit() * std::f64::consts::TAU;
+            if k < first {
+                continue;
+            }
             let mut scene = Scene::tabletop_at(&shape, xy, yaw);
             let mut target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
             if at_rest {
@@ -722,9 +735,6 @@ pub fn run(
                     target = Point3::new(com.x, com.y, scene.objects_height() / 2.0);
                 }
             }
-            let distance = uniform(&mut rng, 0.45, 0.9);
-            let elevation = uniform(&mut rng, 25.0, 80.0).to_radians();
-            let azimuth = rng.unit() * std::f64::consts::TAU;
             let camera = Camera {
                 noise: Some(Noise {
                     min_range_m: 0.4,
@@ -1448,6 +1458,53 @@ mod tests {
             with > without,
             "{with} held with the limit, {without} without"
         );
+    }
+
+    #[test]
+    fn episodes_replayed_from_a_later_one_are_those_the_full_run_played() {
+        // Eight built-ins in two halves, the second replayed from episode 4:
+        // the same objects, poses and cameras, so the same answers.
+        let config = PlannerConfig::default();
+        let rows = |episodes: usize, first: usize| {
+            let execution = Execution {
+                first,
+                ..Execution::default()
+            };
+            run(
+                &["builtins".to_string()],
+                episodes,
+                7,
+                &config,
+                Sensor::Kinect,
+                &execution,
+            )
+            .unwrap()
+            .remove(0)
+        };
+        let (full, head, tail) = (rows(8, 0), rows(4, 0), rows(8, 4));
+        assert_eq!((head.episodes, tail.episodes), (4, 4));
+        let kinds = |r: &FamilyRow| -> Vec<(String, usize, usize)> { r.by_approach.clone() };
+        let mut split: Vec<(String, usize, usize)> = Vec::new();
+        for (kind, answered, held) in kinds(&head).into_iter().chain(kinds(&tail)) {
+            match split.iter_mut().find(|(k, ..)| *k == kind) {
+                Some(e) => {
+                    e.1 += answered;
+                    e.2 += held;
+                }
+                None => split.push((kind, answered, held)),
+            }
+        }
+        split.sort();
+        let mut whole = kinds(&full);
+        whole.sort();
+        assert_eq!(split, whole);
+        assert!(
+            whole.len() >= 2,
+            "one kind of frame tells little: {whole:?}"
+        );
+        let counts = |r: &FamilyRow| (r.held_2, r.baseline_held, r.oracle_held, r.grasped);
+        let (h, t) = (counts(&head), counts(&tail));
+        assert_eq!((h.0 + t.0, h.1 + t.1, h.2 + t.2, h.3 + t.3), counts(&full));
     }
 
     #[test]
