@@ -502,6 +502,19 @@ pub struct ApproachConfig {
     /// built-ins and YCB objects (docs/planner.md, the twenty-fourth
     /// round).
     pub low_tilt_weight_rad: f64,
+    /// Ranking: more score per radian of the approach's tilt from vertical,
+    /// up to `low_tilt_angle_cap_rad`, for a low object (the same share as
+    /// `low_tilt_weight_rad`) [rad per rad]. The 1 − cos of that weight
+    /// hardly tells the tilted frames (9–18°, 0.01–0.05) from straight
+    /// above, and in the rigid-body check graspd's grasps from those
+    /// frames on a lying mustard bottle dropped where the baseline's from
+    /// above, on the same axis, lifted. Raising the 1 − cos weight instead
+    /// drove off the view's frame too (30° and more), whose windows beat a
+    /// grip far off the middle from above, and lost lying YCB objects in
+    /// the judge as generated (docs/planner.md, the twenty-sixth round).
+    pub low_tilt_angle_weight: f64,
+    /// Where `low_tilt_angle_weight` stops growing [rad]: 20°.
+    pub low_tilt_angle_cap_rad: f64,
     /// Where `low_tilt_weight_rad` has faded out, as a multiple of the
     /// finger depth (more than 1, at most 10).
     pub low_tilt_fade: f64,
@@ -635,6 +648,8 @@ impl Default for ApproachConfig {
             unseen_weight_rad: 0.15,
             tilt_weight_rad: 0.05,
             low_tilt_weight_rad: 4.0,
+            low_tilt_angle_weight: 2.0,
+            low_tilt_angle_cap_rad: 20f64.to_radians(),
             low_tilt_fade: 3.0,
             level_weight_rad: 0.3,
             width_weight_rad: 0.4,
@@ -683,6 +698,8 @@ impl ApproachConfig {
             unseen_weight_rad: 0.0,
             tilt_weight_rad: 0.0,
             low_tilt_weight_rad: 0.0,
+            low_tilt_angle_weight: 0.0,
+            low_tilt_angle_cap_rad: 20f64.to_radians(),
             low_tilt_fade: 3.0,
             level_weight_rad: 0.0,
             width_weight_rad: 0.0,
@@ -893,6 +910,16 @@ impl PlannerConfig {
                 "must be more than 1 and at most 10 (a multiple of gripper.finger_depth_m)",
             ));
         }
+        non_negative(
+            "approach.low_tilt_angle_weight",
+            a.low_tilt_angle_weight,
+            100.0,
+        )?;
+        positive(
+            "approach.low_tilt_angle_cap_rad",
+            a.low_tilt_angle_cap_rad,
+            std::f64::consts::PI,
+        )?;
         non_negative("approach.unseen_opening", a.unseen_opening, 10.0)?;
         non_negative("approach.tight_fit_room_m", a.tight_fit_room_m, 0.1)?;
         non_negative(
@@ -1007,6 +1034,16 @@ mod tests {
                 e.to_string().contains("approach.fallback_max_z_diff_m"),
                 "{e}"
             );
+        }
+        for (key, value) in [
+            ("low_tilt_angle_weight", "-1.0"),
+            ("low_tilt_angle_weight", "1000.0"),
+            ("low_tilt_angle_cap_rad", "0.0"),
+            ("low_tilt_angle_cap_rad", "4.0"),
+        ] {
+            let e =
+                PlannerConfig::from_toml(&format!("[approach]\n{key} = {value}\n")).unwrap_err();
+            assert!(e.to_string().contains(&format!("approach.{key}")), "{e}");
         }
     }
 

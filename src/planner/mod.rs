@@ -369,8 +369,8 @@ fn search_target(
     let to_sensor = (sensor_world - centroid).try_normalize(1e-9).unwrap_or(*up);
     let mass_centre = footprint.map_or(centroid, |f| f.centre);
     let lever_part = lever_share(&info.extent_m, config.approach.lever_full_volume_m3);
-    let tilt_weight = config.approach.tilt_weight_rad
-        + config.approach.low_tilt_weight_rad * low_share(target, table, up, config);
+    let low = low_share(target, table, up, config);
+    let tilt_weight = config.approach.tilt_weight_rad + config.approach.low_tilt_weight_rad * low;
     let shadow = config
         .approach
         .occlusion_check
@@ -401,7 +401,7 @@ fn search_target(
         );
         let fr = &f.candidate.frame;
         let unseen = along.abs() + (-fr.z().dot(&to_sensor)).max(0.0);
-        let tilt = 1.0 - fr.z().dot(up).clamp(-1.0, 1.0);
+        let tilt = tilt_cost(fr.z().dot(up), tilt_weight, low, &config.approach);
         let slope = fr.x().dot(up).abs();
         let a = &config.approach;
         // 0 with the lowest corner at the clearance and the margin over the
@@ -448,7 +448,7 @@ fn search_target(
                 + a.lever_weight_rad_per_m * lever_part * lever
                 + a.z_diff_weight_rad * z
                 + a.unseen_weight_rad * unseen
-                + tilt_weight * tilt
+                + tilt
                 + a.level_weight_rad * slope
                 + a.width_weight_rad * e.window.width_max_m / config.gripper.max_opening_m
                 + a.contact_tilt_weight * e.contact_tilt_rad
@@ -983,9 +983,21 @@ fn object_info(
     }
 }
 
-/// How much of `approach.low_tilt_weight_rad` counts for `target`: all of
-/// it up to a finger depth over the table, none from `low_tilt_fade`
-/// finger depths, linearly between.
+/// The ranking's score for an approach whose frame's Z (towards the hand)
+/// has `z_up` along up: `tilt_weight` per unit of 1 − cos of its tilt from
+/// vertical, and `approach.low_tilt_angle_weight` per radian of it up to
+/// `approach.low_tilt_angle_cap_rad`, in the object's share `low`
+/// ([`low_share`]).
+fn tilt_cost(z_up: f64, tilt_weight: f64, low: f64, a: &config::ApproachConfig) -> f64 {
+    let cos = z_up.clamp(-1.0, 1.0);
+    tilt_weight * (1.0 - cos)
+        + a.low_tilt_angle_weight * low * cos.acos().min(a.low_tilt_angle_cap_rad)
+}
+
+/// How much of `approach.low_tilt_weight_rad` and
+/// `approach.low_tilt_angle_weight` counts for `target`: all of it up to a
+/// finger depth over the table, none from `low_tilt_fade` finger depths,
+/// linearly between.
 fn low_share(
     target: &[Point3<f64>],
     table: Option<&geom::Plane>,
@@ -993,7 +1005,7 @@ fn low_share(
     config: &PlannerConfig,
 ) -> f64 {
     let a = &config.approach;
-    if a.low_tilt_weight_rad <= 0.0 {
+    if a.low_tilt_weight_rad <= 0.0 && a.low_tilt_angle_weight <= 0.0 {
         return 0.0;
     }
     let height = match table {
@@ -1282,9 +1294,34 @@ mod tests {
         assert_eq!(share(0.2, Some(&table)), 0.0);
         // Without a table, the points' own extent along up.
         assert!((share(0.08, None) - 0.5).abs() < 1e-9);
-        // Off: nothing, however low.
+        // Off: nothing, however low (the angle's weight is off too).
         config.approach.low_tilt_weight_rad = 0.0;
+        assert!(low_share(&column(0.01), Some(&table), &up, &config) > 0.99);
+        config.approach.low_tilt_angle_weight = 0.0;
         assert_eq!(low_share(&column(0.01), Some(&table), &up, &config), 0.0);
+    }
+
+    #[test]
+    fn the_tilt_angle_weight_grows_with_a_slight_tilt_and_stops_at_its_cap() {
+        let a = config::ApproachConfig::default();
+        assert!(a.low_tilt_angle_weight > 0.0);
+        let cost = |deg: f64, low: f64| tilt_cost(deg.to_radians().cos(), 0.0, low, &a);
+        // Straight above costs nothing; 10° costs the weight per radian of
+        // it, for a low object only.
+        assert!(cost(0.0, 1.0).abs() < 1e-12);
+        let ten = cost(10.0, 1.0);
+        assert!((ten - a.low_tilt_angle_weight * 10f64.to_radians()).abs() < 1e-9);
+        assert!((cost(10.0, 0.5) - ten / 2.0).abs() < 1e-9);
+        assert_eq!(cost(10.0, 0.0), 0.0);
+        // Past the cap (20°), no more: the view's frame 30° or 60° off
+        // vertical costs what 20° does.
+        let cap = a.low_tilt_angle_cap_rad.to_degrees();
+        assert!((cap - 20.0).abs() < 1e-9);
+        assert!((cost(30.0, 1.0) - cost(cap, 1.0)).abs() < 1e-9);
+        assert!((cost(60.0, 1.0) - cost(cap, 1.0)).abs() < 1e-9);
+        // The 1 − cos weight adds on top.
+        let with = tilt_cost(30f64.to_radians().cos(), 4.0, 1.0, &a);
+        assert!((with - cost(30.0, 1.0) - 4.0 * (1.0 - 30f64.to_radians().cos())).abs() < 1e-9);
     }
 
     #[test]

@@ -1508,6 +1508,46 @@ mod tests {
     }
 
     #[test]
+    fn the_tilt_angle_weight_grasps_lying_ycb_from_above_where_a_slight_tilt_dropped() {
+        // Three episodes of seed 87 at rest (the lying mug, #44, and the
+        // lying mustard bottle, #67 and #87), each replayed alone: without
+        // the weight per radian of tilt each was answered from a frame
+        // tilted 9–18° whose grasp the rigid-body check dropped, where the
+        // baseline's from above lifted (the twenty-sixth round).
+        let play = |k: usize, config: &PlannerConfig| {
+            let row = run(
+                &["ycb_lying".to_string()],
+                k + 1,
+                87,
+                config,
+                Sensor::Kinect,
+                &Execution {
+                    at_rest: true,
+                    dynamics: true,
+                    first: k,
+                    ..Execution::default()
+                },
+            )
+            .unwrap()
+            .remove(0);
+            assert_eq!(row.episodes, 1);
+            let lifted = row.lifted.expect("the check ran");
+            let kind = lifted.by_approach.iter().find(|a| a.played == 1);
+            (kind.map(|a| a.kind), lifted.graspd, lifted.baseline)
+        };
+        let mut without = PlannerConfig::default();
+        without.approach.low_tilt_angle_weight = 0.0;
+        for k in [44, 67, 87] {
+            assert_eq!(
+                play(k, &PlannerConfig::default()),
+                (Some("from above"), 1, 1),
+                "episode {k}"
+            );
+            assert_eq!(play(k, &without), (Some("tilted"), 0, 1), "episode {k}");
+        }
+    }
+
+    #[test]
     fn ranking_by_table_clearance_keeps_more_small_toys_under_arm_error() {
         // Ducks and teddies 4–11 cm, some 2 cm tall: tilted frames put a
         // fingertip corner lowest, and an arm 3 mm / 1.5° off (σ) puts it
@@ -1515,13 +1555,14 @@ mod tests {
         // the grasps that stay clear.
         // The stricter contact-tilt limit on the table's clearance is held
         // off in both, so that only the table term differs: it refuses
-        // some of the same low grasps the term ranks down. So is the
-        // weight on tilted frames for low objects: with it on, these 40
-        // toys are held 34 times with the table term and 34 without (the
-        // twenty-fourth round).
+        // some of the same low grasps the term ranks down. So are the
+        // weights on tilted frames for low objects: with the 1 − cos one
+        // on, these 40 toys are held 34 times with the table term and 34
+        // without (the twenty-fourth round).
         let mut base = PlannerConfig::default();
         base.approach.max_contact_tilt_at_table_rad = base.approach.max_contact_tilt_rad;
         base.approach.low_tilt_weight_rad = 0.0;
+        base.approach.low_tilt_angle_weight = 0.0;
         let mut flat = base.clone();
         flat.approach.table_weight_rad = 0.0;
         let with = held_under_arm_error("toys", 40, &base);
@@ -1610,12 +1651,14 @@ mod tests {
         // A mug's handle stands a finger's thickness beside many grips
         // that clear it as planned; an arm 3 mm / 1.5° off (σ) lands the
         // finger on it. Ranking by the room around the fingers prefers
-        // the grips with space to spare. The weight on tilted frames for
-        // low objects is off in both: with it on, these 100 mugs are held
-        // 96 times with the room term and 96 without (the twenty-fourth
-        // round), so the room term is measured on its own here.
+        // the grips with space to spare. The weights on tilted frames for
+        // low objects are off in both: with the 1 − cos one on, these 100
+        // mugs are held 96 times with the room term and 96 without (the
+        // twenty-fourth round), with the angle's too (the twenty-sixth), so
+        // the room term is measured on its own here.
         let mut base = PlannerConfig::default();
         base.approach.low_tilt_weight_rad = 0.0;
+        base.approach.low_tilt_angle_weight = 0.0;
         let mut cramped = base.clone();
         cramped.approach.room_weight_rad = 0.0;
         let with = held_under_arm_error("mugs", 100, &base);
