@@ -504,8 +504,8 @@ pub struct ApproachConfig {
     pub low_tilt_weight_rad: f64,
     /// Ranking: more score per radian of the approach's tilt from vertical,
     /// up to `low_tilt_angle_cap_rad`, for a low object (the same share as
-    /// `low_tilt_weight_rad`) [rad per rad]. The 1 − cos of that weight
-    /// hardly tells the tilted frames (9–18°, 0.01–0.05) from straight
+    /// `low_tilt_weight_rad`) [rad per rad]. The 1 − cos that weight
+    /// counts hardly tells the tilted frames (9–18°, 0.01–0.05) from straight
     /// above, and in the rigid-body check graspd's grasps from those
     /// frames on a lying mustard bottle dropped where the baseline's from
     /// above, on the same axis, lifted. Raising the 1 − cos weight instead

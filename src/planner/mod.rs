@@ -370,7 +370,6 @@ fn search_target(
     let mass_centre = footprint.map_or(centroid, |f| f.centre);
     let lever_part = lever_share(&info.extent_m, config.approach.lever_full_volume_m3);
     let low = low_share(target, table, up, config);
-    let tilt_weight = config.approach.tilt_weight_rad + config.approach.low_tilt_weight_rad * low;
     let shadow = config
         .approach
         .occlusion_check
@@ -401,7 +400,7 @@ fn search_target(
         );
         let fr = &f.candidate.frame;
         let unseen = along.abs() + (-fr.z().dot(&to_sensor)).max(0.0);
-        let tilt = tilt_cost(fr.z().dot(up), tilt_weight, low, &config.approach);
+        let tilt = tilt_cost(fr.z().dot(up), low, &config.approach);
         let slope = fr.x().dot(up).abs();
         let a = &config.approach;
         // 0 with the lowest corner at the clearance and the margin over the
@@ -984,13 +983,14 @@ fn object_info(
 }
 
 /// The ranking's score for an approach whose frame's Z (towards the hand)
-/// has `z_up` along up: `tilt_weight` per unit of 1 − cos of its tilt from
-/// vertical, and `approach.low_tilt_angle_weight` per radian of it up to
-/// `approach.low_tilt_angle_cap_rad`, in the object's share `low`
-/// ([`low_share`]).
-fn tilt_cost(z_up: f64, tilt_weight: f64, low: f64, a: &config::ApproachConfig) -> f64 {
+/// has `z_up` along up: per unit of 1 − cos of its tilt from vertical,
+/// `approach.tilt_weight_rad` and, in the object's share `low`
+/// ([`low_share`]), `approach.low_tilt_weight_rad`; and in that share
+/// `approach.low_tilt_angle_weight` per radian of the tilt up to
+/// `approach.low_tilt_angle_cap_rad`.
+fn tilt_cost(z_up: f64, low: f64, a: &config::ApproachConfig) -> f64 {
     let cos = z_up.clamp(-1.0, 1.0);
-    tilt_weight * (1.0 - cos)
+    (a.tilt_weight_rad + a.low_tilt_weight_rad * low) * (1.0 - cos)
         + a.low_tilt_angle_weight * low * cos.acos().min(a.low_tilt_angle_cap_rad)
 }
 
@@ -1303,9 +1303,14 @@ mod tests {
 
     #[test]
     fn the_tilt_angle_weight_grows_with_a_slight_tilt_and_stops_at_its_cap() {
-        let a = config::ApproachConfig::default();
+        // The angle's term alone: the 1 − cos weights off.
+        let a = config::ApproachConfig {
+            tilt_weight_rad: 0.0,
+            low_tilt_weight_rad: 0.0,
+            ..config::ApproachConfig::default()
+        };
         assert!(a.low_tilt_angle_weight > 0.0);
-        let cost = |deg: f64, low: f64| tilt_cost(deg.to_radians().cos(), 0.0, low, &a);
+        let cost = |deg: f64, low: f64| tilt_cost(deg.to_radians().cos(), low, &a);
         // Straight above costs nothing; 10° costs the weight per radian of
         // it, for a low object only.
         assert!(cost(0.0, 1.0).abs() < 1e-12);
@@ -1320,7 +1325,11 @@ mod tests {
         assert!((cost(30.0, 1.0) - cost(cap, 1.0)).abs() < 1e-9);
         assert!((cost(60.0, 1.0) - cost(cap, 1.0)).abs() < 1e-9);
         // The 1 − cos weight adds on top.
-        let with = tilt_cost(30f64.to_radians().cos(), 4.0, 1.0, &a);
+        let with_cos = config::ApproachConfig {
+            low_tilt_weight_rad: 4.0,
+            ..a.clone()
+        };
+        let with = tilt_cost(30f64.to_radians().cos(), 1.0, &with_cos);
         assert!((with - cost(30.0, 1.0) - 4.0 * (1.0 - 30f64.to_radians().cos())).abs() < 1e-9);
     }
 

@@ -1483,28 +1483,21 @@ mod tests {
         };
         let (full, head, tail) = (rows(8, 0), rows(4, 0), rows(8, 4));
         assert_eq!((head.episodes, tail.episodes), (4, 4));
-        let kinds = |r: &FamilyRow| -> Vec<(String, usize, usize)> { r.by_approach.clone() };
-        let mut split: Vec<(String, usize, usize)> = Vec::new();
-        for (kind, answered, held) in kinds(&head).into_iter().chain(kinds(&tail)) {
-            match split.iter_mut().find(|(k, ..)| *k == kind) {
-                Some(e) => {
-                    e.1 += answered;
-                    e.2 += held;
-                }
-                None => split.push((kind, answered, held)),
-            }
-        }
-        split.sort();
-        let mut whole = kinds(&full);
-        whole.sort();
-        assert_eq!(split, whole);
+        // The halves summed as `--seeds` sums runs.
+        let split = merge(&[vec![head], vec![tail]]).remove(0);
+        let kinds = |r: &FamilyRow| {
+            let mut k = r.by_approach.clone();
+            k.sort();
+            k
+        };
+        let whole = kinds(&full);
+        assert_eq!(kinds(&split), whole);
         assert!(
             whole.len() >= 2,
             "one kind of frame tells little: {whole:?}"
         );
         let counts = |r: &FamilyRow| (r.held_2, r.baseline_held, r.oracle_held, r.grasped);
-        let (h, t) = (counts(&head), counts(&tail));
-        assert_eq!((h.0 + t.0, h.1 + t.1, h.2 + t.2, h.3 + t.3), counts(&full));
+        assert_eq!(counts(&split), counts(&full));
     }
 
     #[test]
