@@ -124,6 +124,71 @@ fn a_low_block_is_gripped_with_a_margin_over_the_table() {
     );
 }
 
+#[test]
+fn a_flat_box_is_gripped_midway_between_the_table_and_the_depth_its_pads_must_reach() {
+    // A box 13 mm tall from above: the margin used to take the tips halfway
+    // from the bare clearance (5 mm) to its seen top edge, 9 mm over the
+    // table, leaving the pads 4 mm of side; a hand 5 mm higher than planned
+    // (pads a centimetre shorter than configured, or an arm high) then
+    // closed over it. From the table, the tips stay lower (6.4 mm), and
+    // still above the bare clearance.
+    let scene = Scene::tabletop_at(
+        &Shape::Box {
+            x: 0.05,
+            y: 0.065,
+            z: 0.013,
+        },
+        [0.4, 0.0],
+        0.4,
+    );
+    let pose = seen_from(Point3::new(0.4, 0.0, 0.0065), 0.6, 50.0);
+    let cloud = camera().render(&scene, &pose);
+    let grasp_with = |from_table: bool| {
+        let mut config = PlannerConfig::default();
+        config.approach.margin_from_table = from_table;
+        let p = plan(&cloud, &pose, &config);
+        let Outcome::Grasp { grasp, .. } = p.outcome else {
+            panic!(
+                "from the table {from_table}: {} ({})",
+                p.outcome.name(),
+                p.reason
+            );
+        };
+        let j = judge(&scene, &grasp, &config.gripper);
+        assert!(
+            j.holds_at(0.5),
+            "from the table {from_table}: {j:?} ({})",
+            grasp.approach
+        );
+        (grasp, config)
+    };
+    let (before, config) = grasp_with(false);
+    let (kept, _) = grasp_with(true);
+    let tips = |g: &graspd::planner::Grasp| g.position[2] - config.gripper.finger_depth_m / 2.0;
+    assert!(
+        tips(&kept) < tips(&before) - 0.001,
+        "tips at {:.4} m, before {:.4} m",
+        tips(&kept),
+        tips(&before)
+    );
+    assert!(
+        tips(&kept) > config.collision.table_clearance_m - 1e-3,
+        "tips at {:.4} m",
+        tips(&kept)
+    );
+    // Played out in rigid-body dynamics with pads a centimetre shorter
+    // than configured (centred on the same TCP, so their tips 5 mm higher).
+    let short = graspd::planner::config::GripperConfig {
+        finger_depth_m: config.gripper.finger_depth_m - 0.01,
+        ..config.gripper.clone()
+    };
+    let physics = graspd::sim::judge::Physics::default();
+    let lift = |g| graspd::sim::dynamics::lift(&scene, g, &short, &physics, 0.5);
+    let (now, then) = (lift(&kept), lift(&before));
+    assert!(now.lifted(), "short pads: {}", now.describe());
+    assert!(!then.lifted(), "short pads, before: {}", then.describe());
+}
+
 /// A 14 cm box (too wide for the gripper) on the optical axis, a can 17 cm
 /// beside it, seen from 40° above: the scene, the view and its cloud.
 fn box_and_can() -> (Scene, nalgebra::Isometry3<f64>, graspd::cloud::PointCloud) {

@@ -989,9 +989,11 @@ fn sim_bench_over_several_seeds_sums_the_single_runs() {
 }
 
 /// `--judge-hand` executes with another hand than the one planned with:
-/// pads a centimetre shorter than configured miss flat objects that graspd
-/// (which keeps the tips above the table by its margin) planned for the
-/// configured pads, while the oracle, told the real hand, still holds them.
+/// pads two centimetres shorter than configured (their tips a centimetre
+/// higher) miss flat objects that graspd planned for the configured pads,
+/// while the oracle, told the real hand, still holds them. (A centimetre
+/// shorter missed some until the table margin was measured from the table,
+/// 2026-12-25.)
 #[test]
 fn sim_bench_judges_with_the_hand_it_is_given() {
     let dir = std::env::temp_dir().join(format!("graspd-hand-{}", std::process::id()));
@@ -1004,7 +1006,7 @@ fn sim_bench_judges_with_the_hand_it_is_given() {
         (n("held_2"), n("oracle_held"), n("episodes"))
     };
     let short = dir.join("short.toml");
-    std::fs::write(&short, "[gripper]\nfinger_depth_m = 0.03\n").unwrap();
+    std::fs::write(&short, "[gripper]\nfinger_depth_m = 0.02\n").unwrap();
     let (held, oracle, episodes) = run(&[]);
     let (held_short, oracle_short, _) = run(&["--judge-hand", short.to_str().unwrap()]);
     assert_eq!((oracle, oracle_short), (episodes, episodes));

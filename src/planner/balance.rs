@@ -1113,12 +1113,20 @@ fn place(
         if let Some(lift) = table_lift(&at(tcp_z), obstacles, config, clearance) {
             tcp_z += lift;
         }
-        // Then a margin over the bare clearance, while it leaves the pads
-        // at least half of the way they had down the sides.
+        // Then a margin over the bare clearance, as far as the middle of
+        // the band the tips can be in: from the table (or the bare
+        // clearance, `margin_from_table` off) up to the depth they must
+        // reach. Along the approach, as `room` is.
         if margin_m > 0.0 {
             if let Some(more) = table_lift(&at(tcp_z), obstacles, config, clearance + margin_m) {
+                // The band runs from `below` under the tips to `room` over them.
                 let room = reach - (tcp_z - g.finger_depth_m / 2.0);
-                let up = more.min(room / 2.0).max(0.0);
+                let below = if config.approach.margin_from_table {
+                    over_table_along(more, clearance + margin_m, obstacles)
+                } else {
+                    0.0
+                };
+                let up = more.min((room - below) / 2.0).max(0.0);
                 tcp_z += up;
                 raised = up > 0.0;
             }
@@ -1265,6 +1273,18 @@ fn table_lift(
     }
     let short = clearance_m - lowest_over(table, &swept_hand(hand, config), obstacles);
     (short > 0.0).then(|| (short + 1e-6) / rise)
+}
+
+/// How far the swept hand's lowest corner is over the table, along the
+/// approach [m], given that [`table_lift`] raises it by `lift` to
+/// `clearance_m`.
+fn over_table_along(lift: f64, clearance_m: f64, obstacles: &Obstacles<'_>) -> f64 {
+    let rise = obstacles.table.map_or(1.0, |table| {
+        table
+            .normal
+            .dot(&(obstacles.world_from_object.rotation * Vector3::z()))
+    });
+    (clearance_m / rise - lift).max(0.0)
 }
 
 /// How far [`finger_room`] looks [m].

@@ -422,6 +422,13 @@ pub struct ApproachConfig {
     /// that an arm a few millimetres off does not put them into the table.
     /// 0 keeps the tips at the bare clearance.
     pub table_margin_m: f64,
+    /// Where the margin may take the tips: at most halfway from the table
+    /// itself to the depth the pads must reach (on), or halfway from the
+    /// bare clearance to it (off, the rule before 2026-12-25). On a low
+    /// object the tips then sit in the middle of the band a shifted hand
+    /// can be off in either way (an arm low, or pads shorter than
+    /// configured), not nearer its top.
+    pub margin_from_table: bool,
     /// Weigh where the pads would close against what the sensor saw: the
     /// share of a pad's face in the object's shadow (behind what the sensor
     /// saw, along its rays), where the object may go on unseen and the pad
@@ -633,6 +640,7 @@ impl Default for ApproachConfig {
             reach_band: true,
             stop_above_table: true,
             table_margin_m: 0.005,
+            margin_from_table: true,
             occlusion_check: true,
             max_occluded: 1.0,
             occluded_weight_rad: 0.3,
@@ -682,6 +690,7 @@ impl ApproachConfig {
             reach_band: false,
             stop_above_table: false,
             table_margin_m: 0.0,
+            margin_from_table: false,
             occlusion_check: false,
             max_occluded: 1.0,
             occluded_weight_rad: 0.0,
