@@ -72,35 +72,48 @@ fn lowered(grasp: &graspd::planner::Grasp, dz: f64) -> graspd::planner::Grasp {
     g
 }
 
+/// A box `x` × `y` × `z` at (0.4, 0) turned `yaw`, seen from 50° above at
+/// 0.6 m: the scene, the view and its cloud.
+fn low_box(
+    x: f64,
+    y: f64,
+    z: f64,
+    yaw: f64,
+) -> (Scene, nalgebra::Isometry3<f64>, graspd::cloud::PointCloud) {
+    let scene = Scene::tabletop_at(&Shape::Box { x, y, z }, [0.4, 0.0], yaw);
+    let pose = seen_from(Point3::new(0.4, 0.0, z / 2.0), 0.6, 50.0);
+    let cloud = camera().render(&scene, &pose);
+    (scene, pose, cloud)
+}
+
+/// `config`'s grasp on `cloud`, judged to hold at μ = 0.5 on `scene`;
+/// `case` names the configuration in a failure.
+fn held_grasp(
+    scene: &Scene,
+    cloud: &graspd::cloud::PointCloud,
+    pose: &nalgebra::Isometry3<f64>,
+    config: &PlannerConfig,
+    case: &str,
+) -> graspd::planner::Grasp {
+    let p = plan(cloud, pose, config);
+    let Outcome::Grasp { grasp, .. } = p.outcome else {
+        panic!("{case}: {} ({})", p.outcome.name(), p.reason);
+    };
+    let j = judge(scene, &grasp, &config.gripper);
+    assert!(j.holds_at(0.5), "{case}: {j:?} ({})", grasp.approach);
+    grasp
+}
+
 #[test]
 fn a_low_block_is_gripped_with_a_margin_over_the_table() {
     // A 2.5 cm block from above: without the margin the fingertips stop at
     // the bare table clearance (5 mm), and an arm 6 mm low puts them into
     // the table; with it they stop higher and the grasp still holds.
-    let scene = Scene::tabletop_at(
-        &Shape::Box {
-            x: 0.03,
-            y: 0.04,
-            z: 0.025,
-        },
-        [0.4, 0.0],
-        0.3,
-    );
-    let pose = seen_from(Point3::new(0.4, 0.0, 0.0125), 0.6, 50.0);
-    let cloud = camera().render(&scene, &pose);
+    let (scene, pose, cloud) = low_box(0.03, 0.04, 0.025, 0.3);
     let grasp_with = |margin: f64| {
         let mut config = PlannerConfig::default();
         config.approach.table_margin_m = margin;
-        let p = plan(&cloud, &pose, &config);
-        let Outcome::Grasp { grasp, .. } = p.outcome else {
-            panic!("margin {margin}: {} ({})", p.outcome.name(), p.reason);
-        };
-        let j = judge(&scene, &grasp, &config.gripper);
-        assert!(
-            j.holds_at(0.5),
-            "margin {margin}: {j:?} ({})",
-            grasp.approach
-        );
+        let grasp = held_grasp(&scene, &cloud, &pose, &config, &format!("margin {margin}"));
         (grasp, config)
     };
     let (bare, config) = grasp_with(0.0);
@@ -132,35 +145,12 @@ fn a_flat_box_is_gripped_midway_between_the_table_and_the_depth_its_pads_must_re
     // (pads a centimetre shorter than configured, or an arm high) then
     // closed over it. From the table, the tips stay lower (6.4 mm), and
     // still above the bare clearance.
-    let scene = Scene::tabletop_at(
-        &Shape::Box {
-            x: 0.05,
-            y: 0.065,
-            z: 0.013,
-        },
-        [0.4, 0.0],
-        0.4,
-    );
-    let pose = seen_from(Point3::new(0.4, 0.0, 0.0065), 0.6, 50.0);
-    let cloud = camera().render(&scene, &pose);
+    let (scene, pose, cloud) = low_box(0.05, 0.065, 0.013, 0.4);
     let grasp_with = |from_table: bool| {
         let mut config = PlannerConfig::default();
         config.approach.margin_from_table = from_table;
-        let p = plan(&cloud, &pose, &config);
-        let Outcome::Grasp { grasp, .. } = p.outcome else {
-            panic!(
-                "from the table {from_table}: {} ({})",
-                p.outcome.name(),
-                p.reason
-            );
-        };
-        let j = judge(&scene, &grasp, &config.gripper);
-        assert!(
-            j.holds_at(0.5),
-            "from the table {from_table}: {j:?} ({})",
-            grasp.approach
-        );
-        (grasp, config)
+        let case = format!("from the table {from_table}");
+        (held_grasp(&scene, &cloud, &pose, &config, &case), config)
     };
     let (before, config) = grasp_with(false);
     let (kept, _) = grasp_with(true);
