@@ -417,8 +417,8 @@ pub struct ApproachConfig {
     /// still reach the sides; the paper rejects the window.
     pub stop_above_table: bool,
     /// Where the fingertips end up near the table, the hand rises up to this
-    /// much more above `collision.table_clearance_m` [m] — by at most half
-    /// of what is left between the tips and the depth they must reach — so
+    /// much more above `collision.table_clearance_m` [m] — at most to the
+    /// middle of the band the tips can be in (`margin_from_table`) — so
     /// that an arm a few millimetres off does not put them into the table.
     /// 0 keeps the tips at the bare clearance.
     pub table_margin_m: f64,
