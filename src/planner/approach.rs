@@ -46,6 +46,9 @@ pub enum Role {
     /// From above along the footprint rectangle's sides, not turned: the
     /// frame of the footprint fallback's hand.
     FootprintRect,
+    /// The same turned a quarter turn, closing across the rectangle's long
+    /// side (`approach.fallback_long_side`).
+    FootprintRectTurned,
     Searched,
 }
 
@@ -271,10 +274,10 @@ pub fn candidates(
             role,
         });
         if let Some(frame) = twin {
-            let role = if role == Role::View {
-                role
-            } else {
-                Role::Searched
+            let role = match role {
+                Role::View => Role::View,
+                Role::FootprintRect => Role::FootprintRectTurned,
+                _ => Role::Searched,
             };
             out.push(Candidate {
                 name: format!("{name}_turned"),

@@ -627,6 +627,14 @@ pub struct ApproachConfig {
     /// round). Contacts at two depths turn the object about the fingers'
     /// width until they line up; no grasp never holds.
     pub fallback_max_z_diff_m: f64,
+    /// The footprint fallback also tries closing across the rectangle's
+    /// long side, where that leaves `tight_fit_clearance_m` a side too, and
+    /// answers whichever side meets the less slanted contacts (the short
+    /// side on a tie). A wedge at rest whose slope faces away from the
+    /// sensor is seen as two walls: across the short side one pad lands on
+    /// the unseen slope and the wedge slips out, across the other the pads
+    /// meet its two upright faces (the twenty-eighth round).
+    pub fallback_long_side: bool,
 }
 
 impl Default for ApproachConfig {
@@ -674,6 +682,7 @@ impl Default for ApproachConfig {
             footprint_fallback: true,
             fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
             fallback_max_z_diff_m: 0.03,
+            fallback_long_side: true,
         }
     }
 }
@@ -725,6 +734,7 @@ impl ApproachConfig {
             footprint_fallback: false,
             fallback_max_contact_tilt_rad: std::f64::consts::FRAC_PI_2,
             fallback_max_z_diff_m: 0.03,
+            fallback_long_side: false,
         }
     }
 }

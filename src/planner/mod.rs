@@ -475,17 +475,43 @@ fn search_target(
 /// `top_down_rect` frame (centred on the footprint's least-area rectangle,
 /// closing across its short side), fully open, when the seen short side
 /// leaves `approach.tight_fit_clearance_m` a side and the hand passes the
-/// hand and contact checks.
+/// hand and contact checks. With `approach.fallback_long_side`, the same
+/// across the long side too, and the less slanted of the two (the short
+/// side on a tie).
 fn footprint_fallback(
     frames: &[FrameSearch],
     near: &[Point3<f64>],
     table: Option<&geom::Plane>,
     config: &PlannerConfig,
 ) -> Option<Fallback> {
-    let k = frames
+    use approach::Role::{FootprintRect, FootprintRectTurned};
+    let long_side = config.approach.fallback_long_side;
+    frames
         .iter()
-        .position(|f| f.candidate.role == approach::Role::FootprintRect)?;
-    let f = &frames[k];
+        .enumerate()
+        .filter(|(_, f)| match f.candidate.role {
+            FootprintRect => true,
+            FootprintRectTurned => long_side,
+            _ => false,
+        })
+        .filter_map(|(k, f)| fallback_in(k, f, near, table, config))
+        .reduce(|best, fb| {
+            if fb.contact_tilt_rad < best.contact_tilt_rad {
+                fb
+            } else {
+                best
+            }
+        })
+}
+
+/// The footprint fallback's hand in frame `k` of the search, `f`.
+fn fallback_in(
+    k: usize,
+    f: &FrameSearch,
+    near: &[Point3<f64>],
+    table: Option<&geom::Plane>,
+    config: &PlannerConfig,
+) -> Option<Fallback> {
     if f.object.is_empty() {
         return None;
     }
@@ -1113,9 +1139,13 @@ fn fallback_answer(
         ..hand_grasp(&f.candidate.frame, &fb.hand, config)
     };
     let object = object_note(s, objects);
+    let side = match f.candidate.role {
+        approach::Role::FootprintRectTurned => "long side",
+        _ => "short side",
+    };
     let reason = format!(
         "{object}the footprint fallback: from above at the centre of the footprint's rectangle, \
-         closing across its {:.3} m short side, opening {:.3} m, clear of the table and the cloud, \
+         closing across its {:.3} m {side}, opening {:.3} m, clear of the table and the cloud, \
          contact tilt {:.2} rad",
         fb.width_m, grasp.opening_m, fb.contact_tilt_rad
     );
@@ -1333,6 +1363,33 @@ mod tests {
         assert!((with - cost(30.0, 1.0) - 4.0 * (1.0 - 30f64.to_radians().cos())).abs() < 1e-9);
     }
 
+    /// Stages C–G for `target` alone on a table at z = 0, seen from
+    /// `sensor`, and that table.
+    fn searched_on_table(
+        target: &[Point3<f64>],
+        sensor: &Point3<f64>,
+        config: &PlannerConfig,
+    ) -> (TargetSearch, geom::Plane) {
+        let table = geom::Plane {
+            normal: Unit::new_normalize(Vector3::z()),
+            offset: 0.0,
+        };
+        let mut d = Diagnostics::default();
+        let s = search_target(
+            target,
+            target,
+            Some(&table),
+            sensor,
+            &Vector3::z(),
+            0,
+            Segmentation::Table,
+            config,
+            &mut d,
+        )
+        .expect("the object has a frame");
+        (s, table)
+    }
+
     #[test]
     fn the_footprint_fallback_takes_contacts_at_two_depths_up_to_its_own_limit() {
         // A bar 4 cm across, 8 cm long and 3 cm tall, leaning 0.6 along its
@@ -1364,28 +1421,15 @@ mod tests {
                 target.push(at(x, half_y, z));
             }
         }
-        let table = geom::Plane {
-            normal: Unit::new_normalize(Vector3::z()),
-            offset: 0.0,
-        };
         let sensor = Point3::new(0.1, 0.0, 0.6);
         let fallback = |config: &PlannerConfig| {
-            let mut d = Diagnostics::default();
-            let s = search_target(
-                &target,
-                &target,
-                Some(&table),
-                &sensor,
-                &Vector3::z(),
-                0,
-                Segmentation::Table,
-                config,
-                &mut d,
-            )
-            .expect("the bar has an object frame");
+            let (s, table) = searched_on_table(&target, &sensor, config);
             footprint_fallback(&s.frames, &s.near, Some(&table), config)
         };
-        let config = PlannerConfig::default();
+        // Across its length the bar's ends stand upright, and the fallback's
+        // long side would take them: this is about the short side.
+        let mut config = PlannerConfig::default();
+        config.approach.fallback_long_side = false;
         assert!(config.approach.fallback_max_z_diff_m > 0.025);
         let fb = fallback(&config).expect("held within the fallback's own limit");
         assert!((0.05..0.065).contains(&fb.width_m), "{}", fb.width_m);
@@ -1393,6 +1437,65 @@ mod tests {
         let mut limited = config.clone();
         limited.approach.fallback_max_z_diff_m = config.search.z_diff_max_m;
         assert!(fallback(&limited).is_none());
+    }
+
+    #[test]
+    fn the_footprint_fallback_closes_across_the_long_side_where_the_short_one_meets_a_slope() {
+        // A wedge on the table at z = 0: a right triangle 30 mm along X
+        // (upright at x = 0, its slope falling to the table at x = 30 mm)
+        // and 30 mm tall, 36 mm deep along Y. Its footprint's short side
+        // runs down the slope: closing across it, one pad meets the 45°
+        // slope; across the long side both meet the upright triangles.
+        let (a, b, c) = (0.03, 0.036, 0.03);
+        let step = 0.002;
+        let grid = |lo: f64, hi: f64| {
+            let n = (((hi - lo) / step).round() as usize).max(1);
+            (0..=n).map(move |k| lo + (hi - lo) * k as f64 / n as f64)
+        };
+        let at = |x: f64, y: f64, z: f64| Point3::new(0.4 + x, y - b / 2.0, z);
+        let mut target = Vec::new();
+        for y in grid(0.0, b) {
+            for z in grid(0.0, c) {
+                target.push(at(0.0, y, z));
+            }
+            for x in grid(0.0, a) {
+                target.push(at(x, y, c * (1.0 - x / a)));
+            }
+        }
+        for x in grid(0.0, a) {
+            for z in grid(0.0, c * (1.0 - x / a)) {
+                target.push(at(x, 0.0, z));
+                target.push(at(x, b, z));
+            }
+        }
+        let sensor = Point3::new(0.9, 0.0, 0.5);
+        let fallback = |config: &PlannerConfig| {
+            let (s, table) = searched_on_table(&target, &sensor, config);
+            let fb = footprint_fallback(&s.frames, &s.near, Some(&table), config)
+                .expect("the fallback holds the wedge one way or the other");
+            let closing = s.frames[fb.frame]
+                .candidate
+                .frame
+                .world_from_object
+                .rotation
+                * Vector3::x();
+            (fb, closing)
+        };
+        let mut short_only = PlannerConfig::default();
+        short_only.approach.fallback_long_side = false;
+        let (short, closing) = fallback(&short_only);
+        assert!(closing.x.abs() > 0.95, "across the slope: {closing:?}");
+        assert!(short.contact_tilt_rad > 0.5, "{}", short.contact_tilt_rad);
+        let config = PlannerConfig::default();
+        assert!(config.approach.fallback_long_side);
+        assert!(!PlannerConfig::paper().approach.fallback_long_side);
+        let (long, closing) = fallback(&config);
+        assert!(
+            closing.y.abs() > 0.95,
+            "across the upright faces: {closing:?}"
+        );
+        assert!(long.contact_tilt_rad < 0.2, "{}", long.contact_tilt_rad);
+        assert!((0.034..0.04).contains(&long.width_m), "{}", long.width_m);
     }
 
     #[test]
