@@ -25,16 +25,34 @@ fn data_dir() -> PathBuf {
 }
 
 /// The input cloud and its `world_from_sensor`. Real clouds fall back to the
-/// synthetic scene when the shared data is absent, so the bench always builds and runs.
+/// synthetic scene when the shared data is absent, so the bench always builds
+/// and runs; it says so on stderr, since the figures are then not the real
+/// cloud's, and with `GRASPD_REQUIRE_DATA=1` (CI) a missing file fails.
 fn input(name: &str) -> (PointCloud, Isometry3<f64>) {
     let file = match name {
         "mug" => Some("clouds/table_scene_mug_stereo_textured.pcd"),
         "learn0" => Some("clouds/learn0.pcd"),
         _ => None,
     };
-    if let Some(cloud) = file.and_then(|f| read_cloud(&data_dir().join(f)).ok()) {
-        let pose = cloud.cloud_from_sensor;
-        return (cloud, pose);
+    if let Some(f) = file {
+        let path = data_dir().join(f);
+        match read_cloud(&path) {
+            Ok(cloud) => {
+                let pose = cloud.cloud_from_sensor;
+                return (cloud, pose);
+            }
+            Err(e) if std::env::var("GRASPD_REQUIRE_DATA").as_deref() == Ok("1") => {
+                panic!(
+                    "GRASPD_REQUIRE_DATA=1 but {} cannot be read: {e} (set GRASPD_DATA)",
+                    path.display()
+                )
+            }
+            Err(e) => eprintln!(
+                "bench input {name:?}: {} cannot be read ({e}); the synthetic bottle stands in \
+                 (set GRASPD_DATA)",
+                path.display()
+            ),
+        }
     }
     let v = tabletop_view(
         Shape::builtin("bottle").unwrap(),
