@@ -2,8 +2,6 @@
 //! (the PCL mug, OSD learn0) and a synthetic VGA scene. Fixed, seeded inputs;
 //! single-threaded. Run: `cargo bench --bench plan`.
 
-use std::path::PathBuf;
-
 use divan::{black_box, Bencher};
 use graspd::cloud::{read_cloud, PointCloud};
 use graspd::planner::{
@@ -12,47 +10,31 @@ use graspd::planner::{
 use graspd::sim::{tabletop_view, Camera, Shape};
 use nalgebra::{Isometry3, Point3, Vector3};
 
+// The tests' data helpers: where the shared data lives, and the rule that a
+// missing file is a note here and a failure in CI (`GRASPD_REQUIRE_DATA=1`).
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 fn main() {
     divan::main();
 }
 
 const INPUTS: &[&str] = &["mug", "learn0", "synthetic_bottle"];
 
-fn data_dir() -> PathBuf {
-    std::env::var_os("GRASPD_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
-}
-
 /// The input cloud and its `world_from_sensor`. Real clouds fall back to the
-/// synthetic scene when the shared data is absent, so the bench always builds
-/// and runs; it says so on stderr, since the figures are then not the real
-/// cloud's, and with `GRASPD_REQUIRE_DATA=1` (CI) a missing file fails.
+/// synthetic scene when the shared data is absent ([`common::data_file`] says
+/// so, and fails in CI), so the bench always builds and runs.
 fn input(name: &str) -> (PointCloud, Isometry3<f64>) {
     let file = match name {
         "mug" => Some("clouds/table_scene_mug_stereo_textured.pcd"),
         "learn0" => Some("clouds/learn0.pcd"),
         _ => None,
     };
-    if let Some(f) = file {
-        let path = data_dir().join(f);
-        match read_cloud(&path) {
-            Ok(cloud) => {
-                let pose = cloud.cloud_from_sensor;
-                return (cloud, pose);
-            }
-            Err(e) if std::env::var("GRASPD_REQUIRE_DATA").as_deref() == Ok("1") => {
-                panic!(
-                    "GRASPD_REQUIRE_DATA=1 but {} cannot be read: {e} (set GRASPD_DATA)",
-                    path.display()
-                )
-            }
-            Err(e) => eprintln!(
-                "bench input {name:?}: {} cannot be read ({e}); the synthetic bottle stands in \
-                 (set GRASPD_DATA)",
-                path.display()
-            ),
-        }
+    if let Some(path) = file.and_then(common::data_file) {
+        let cloud = read_cloud(&path)
+            .unwrap_or_else(|e| panic!("bench input {name:?}: {}: {e}", path.display()));
+        let pose = cloud.cloud_from_sensor;
+        return (cloud, pose);
     }
     let v = tabletop_view(
         Shape::builtin("bottle").unwrap(),

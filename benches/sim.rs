@@ -8,27 +8,22 @@ use graspd::sim::episode::first_view;
 use graspd::sim::{Camera, Scene, Shape};
 use nalgebra::Point3;
 
+// The tests' data helpers (a missing file is a note here, a failure in CI).
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 fn main() {
     divan::main();
 }
 
 fn scene() -> Scene {
-    let path = std::env::var_os("GRASPD_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
-        })
-        .join("objects/ycb/021_bleach_cleanser.obj");
-    // Without the shared data the built-in bottle stands in, and says so;
-    // with GRASPD_REQUIRE_DATA=1 (CI) a missing mesh fails.
-    let shape = Shape::load(path.to_str().unwrap_or("")).unwrap_or_else(|e| {
-        assert!(
-            std::env::var("GRASPD_REQUIRE_DATA").as_deref() != Ok("1"),
-            "GRASPD_REQUIRE_DATA=1 but the bench's mesh cannot be read: {e} (set GRASPD_DATA)"
-        );
-        eprintln!("bench scene: {e}; the built-in bottle stands in (set GRASPD_DATA)");
-        Shape::builtin("bottle").unwrap()
-    });
+    // Without the shared data the built-in bottle stands in.
+    let shape = match common::data_file("objects/ycb/021_bleach_cleanser.obj") {
+        Some(path) => {
+            Shape::load(path.to_str().unwrap_or("")).unwrap_or_else(|e| panic!("bench scene: {e}"))
+        }
+        None => Shape::builtin("bottle").unwrap(),
+    };
     Scene::tabletop_at(&shape, [0.5, 0.0], 0.4)
 }
 
