@@ -1265,9 +1265,7 @@ fn table_lift(
     clearance_m: f64,
 ) -> Option<f64> {
     let table = obstacles.table?;
-    let rise = table
-        .normal
-        .dot(&(obstacles.world_from_object.rotation * Vector3::z()));
+    let rise = rise_along_approach(obstacles)?;
     if rise < 0.2 {
         return None;
     }
@@ -1279,12 +1277,18 @@ fn table_lift(
 /// approach [m], given that [`table_lift`] raises it by `lift` to
 /// `clearance_m`.
 fn over_table_along(lift: f64, clearance_m: f64, obstacles: &Obstacles<'_>) -> f64 {
-    let rise = obstacles.table.map_or(1.0, |table| {
+    let rise = rise_along_approach(obstacles).unwrap_or(1.0);
+    (clearance_m / rise - lift).max(0.0)
+}
+
+/// How far the hand rises over the table for each metre it backs off along
+/// its approach (the cosine between the approach and the table's normal).
+fn rise_along_approach(obstacles: &Obstacles<'_>) -> Option<f64> {
+    obstacles.table.map(|table| {
         table
             .normal
             .dot(&(obstacles.world_from_object.rotation * Vector3::z()))
-    });
-    (clearance_m / rise - lift).max(0.0)
+    })
 }
 
 /// How far [`finger_room`] looks [m].

@@ -316,7 +316,8 @@ struct Fallback {
     /// Index into `TargetSearch::frames`.
     frame: usize,
     hand: balance::HandInObject,
-    /// The seen short side [m].
+    /// The seen width across which the hand closes [m]: the rectangle's
+    /// short side, or its long one in `FootprintRectTurned`.
     width_m: f64,
     contact_tilt_rad: f64,
 }
@@ -495,13 +496,8 @@ fn footprint_fallback(
             _ => false,
         })
         .filter_map(|(k, f)| fallback_in(k, f, near, table, config))
-        .reduce(|best, fb| {
-            if fb.contact_tilt_rad < best.contact_tilt_rad {
-                fb
-            } else {
-                best
-            }
-        })
+        // The first of equals: the short side's frame comes first.
+        .min_by(|a, b| a.contact_tilt_rad.total_cmp(&b.contact_tilt_rad))
 }
 
 /// The footprint fallback's hand in frame `k` of the search, `f`.
