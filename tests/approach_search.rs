@@ -86,22 +86,25 @@ fn low_box(
     (scene, pose, cloud)
 }
 
-/// `config`'s grasp on `cloud`, judged to hold at μ = 0.5 on `scene`;
-/// `case` names the configuration in a failure.
+/// The default configuration changed by `set`, and its grasp on `cloud`,
+/// judged to hold at μ = 0.5 on `scene`; `case` names the configuration in
+/// a failure.
 fn held_grasp(
     scene: &Scene,
     cloud: &graspd::cloud::PointCloud,
     pose: &nalgebra::Isometry3<f64>,
-    config: &PlannerConfig,
     case: &str,
-) -> graspd::planner::Grasp {
-    let p = plan(cloud, pose, config);
+    set: impl FnOnce(&mut PlannerConfig),
+) -> (graspd::planner::Grasp, PlannerConfig) {
+    let mut config = PlannerConfig::default();
+    set(&mut config);
+    let p = plan(cloud, pose, &config);
     let Outcome::Grasp { grasp, .. } = p.outcome else {
         panic!("{case}: {} ({})", p.outcome.name(), p.reason);
     };
     let j = judge(scene, &grasp, &config.gripper);
     assert!(j.holds_at(0.5), "{case}: {j:?} ({})", grasp.approach);
-    grasp
+    (grasp, config)
 }
 
 #[test]
@@ -111,10 +114,9 @@ fn a_low_block_is_gripped_with_a_margin_over_the_table() {
     // the table; with it they stop higher and the grasp still holds.
     let (scene, pose, cloud) = low_box(0.03, 0.04, 0.025, 0.3);
     let grasp_with = |margin: f64| {
-        let mut config = PlannerConfig::default();
-        config.approach.table_margin_m = margin;
-        let grasp = held_grasp(&scene, &cloud, &pose, &config, &format!("margin {margin}"));
-        (grasp, config)
+        held_grasp(&scene, &cloud, &pose, &format!("margin {margin}"), |c| {
+            c.approach.table_margin_m = margin
+        })
     };
     let (bare, config) = grasp_with(0.0);
     let low = judge(&scene, &lowered(&bare, 0.006), &config.gripper);
@@ -147,10 +149,10 @@ fn a_flat_box_is_gripped_midway_between_the_table_and_the_depth_its_pads_must_re
     // still above the bare clearance.
     let (scene, pose, cloud) = low_box(0.05, 0.065, 0.013, 0.4);
     let grasp_with = |from_table: bool| {
-        let mut config = PlannerConfig::default();
-        config.approach.margin_from_table = from_table;
         let case = format!("from the table {from_table}");
-        (held_grasp(&scene, &cloud, &pose, &config, &case), config)
+        held_grasp(&scene, &cloud, &pose, &case, |c| {
+            c.approach.margin_from_table = from_table
+        })
     };
     let (before, config) = grasp_with(false);
     let (kept, _) = grasp_with(true);
