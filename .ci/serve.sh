@@ -11,6 +11,9 @@ work=$(mktemp -d)
 start_serve() {
   local graspd=$1 work=$2
   shift 2
+  # Made here, not by the background job's redirection, which may not have
+  # run yet when the loop below first reads the file (seen on a busy host).
+  : > "$work/serve.out"
   ${GRASPD_SERVE_PREFIX:-} "$graspd" serve --listen 127.0.0.1:0 --workers "${GRASPD_WORKERS:-1}" "$@" > "$work/serve.out" 2> "$work/serve.err" &
   server=$!
   for _ in $(seq 200); do
