@@ -211,6 +211,11 @@ enum Command {
         /// `GRASPD_BENCH_DEBUG` prints) replays as it ran in the full run.
         #[arg(long, default_value_t = 0)]
         first_episode: usize,
+        /// For `--families`: plan the second view as the first, not told it
+        /// is the last (`--last-view`), as a caller that does not say so
+        /// plans: a next view asked there is lost.
+        #[arg(long)]
+        no_last_view: bool,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
         /// table of graspd / the baseline per family and seed and the sums,
@@ -267,6 +272,10 @@ struct CallArgs {
     /// nothing (for curl, or another client, to send).
     #[arg(long)]
     print_request: bool,
+    /// The robot will not look again: ask for no next view (the
+    /// request's `last_view`).
+    #[arg(long)]
+    last_view: bool,
     /// Deadline for the request [ms].
     #[arg(long)]
     timeout_ms: Option<u64>,
@@ -302,6 +311,11 @@ struct PlanArgs {
     /// Draw the contour, zone and force balance (paper Fig. 2 e–i) to this SVG.
     #[arg(long, value_name = "OUT.svg")]
     svg: Option<PathBuf>,
+    /// The robot will not look again: never answer a next view; where one
+    /// would be asked, the footprint fallback's grasp or `no_grasp`
+    /// (`next_view.enabled = false`).
+    #[arg(long)]
+    last_view: bool,
 }
 
 /// Runs the command line; returns the process exit code.
@@ -399,6 +413,7 @@ pub fn main() -> ExitCode {
             dynamics,
             at_rest,
             first_episode,
+            no_last_view,
             seeds,
             json,
         } => match (families, config) {
@@ -414,12 +429,16 @@ pub fn main() -> ExitCode {
                     dynamics,
                     at_rest,
                     first: first_episode,
+                    no_last_view,
                 },
                 config.as_deref(),
                 json,
             ),
             (None, _) if dynamics => Err(
                 "--dynamics: applies with --families; the arm benchmark has no rigid-body check".into(),
+            ),
+            (None, _) if no_last_view => Err(
+                "--no-last-view: applies with --families; the arm benchmark tells its last view".into(),
             ),
             (None, _) if first_episode > 0 => Err(
                 "--first-episode: applies with --families; the arm benchmark plays every pose".into(),
@@ -584,6 +603,7 @@ struct Conditions<'a> {
     at_rest: bool,
     /// Episodes before it are drawn, not played.
     first: usize,
+    no_last_view: bool,
 }
 
 fn run_families(
@@ -602,6 +622,7 @@ fn run_families(
         dynamics,
         at_rest,
         first,
+        no_last_view,
     } = conditions;
     if first >= episodes {
         return Err(format!(
@@ -645,6 +666,7 @@ fn run_families(
                     dynamics,
                     at_rest,
                     first,
+                    no_last_view,
                 },
             )
         })
@@ -732,7 +754,10 @@ pub fn parse_pose(s: &str) -> Result<Isometry3<f64>, String> {
 }
 
 fn run_plan(args: PlanArgs) -> Result<(), String> {
-    let config = load_config(args.config.as_deref())?;
+    let mut config = load_config(args.config.as_deref())?;
+    if args.last_view {
+        config = config.for_last_view();
+    }
     let (cloud, world_from_sensor, source): (PointCloud, Isometry3<f64>, String) = match (
         &args.cloud,
         &args.synthetic,
@@ -1090,7 +1115,7 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         }
         None => None,
     };
-    let req = client::plan_request(
+    let mut req = client::plan_request(
         &args.robot,
         &cloud,
         args.encoding,
@@ -1099,6 +1124,7 @@ fn run_call(args: CallArgs) -> Result<(), String> {
         pose.as_ref(),
         "graspd-call",
     )?;
+    req.last_view = args.last_view;
     if args.print_request {
         let body =
             serde_json::to_string(&client::plan_request_json(&req)).map_err(|e| e.to_string())?;

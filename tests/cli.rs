@@ -55,20 +55,28 @@ fn synthetic_default_prints_the_json_model() {
     }
 }
 
-#[test]
-fn next_view_json_has_the_sensor_pose() {
-    // The paper's planner on the box, as in its Table I: a next view (the
-    // default grasps it from above).
-    let (ok, out, err) = graspd(&[
+/// `graspd plan --synthetic box --config examples/paper.toml --json`, with
+/// `extra` arguments, as JSON.
+fn paper_box(extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
         "plan",
         "--synthetic",
         "box",
         "--config",
         "examples/paper.toml",
         "--json",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let (ok, out, err) = graspd(&args);
     assert!(ok, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    serde_json::from_str(&out).unwrap()
+}
+
+#[test]
+fn next_view_json_has_the_sensor_pose() {
+    // The paper's planner on the box, as in its Table I: a next view (the
+    // default grasps it from above).
+    let v = paper_box(&[]);
     assert_eq!(v["outcome"], "next_view");
     assert_eq!(
         v["next_view"]["sensor_position"].as_array().unwrap().len(),
@@ -82,6 +90,19 @@ fn next_view_json_has_the_sensor_pose() {
         4
     );
     assert_eq!(v["next_view"]["rule"], "tangent");
+}
+
+#[test]
+fn on_the_last_view_the_next_view_is_refused_with_its_reason() {
+    // The same box and planner, told the robot will not look again: the
+    // paper has no footprint fallback, so no_grasp, saying which view it
+    // would have asked for.
+    let v = paper_box(&["--last-view"]);
+    assert_eq!(v["outcome"], "no_grasp");
+    assert!(v["next_view"].is_null());
+    let reason = v["reason"].as_str().unwrap();
+    assert!(reason.contains("tangent"), "{reason}");
+    assert!(reason.contains("next_view.enabled is false"), "{reason}");
 }
 
 #[test]

@@ -77,15 +77,16 @@ fn object_of(label: u32) -> u32 {
 
 /// The problem with the grasp planned on `name`, if any, or `None` when it
 /// is no grasp; `Ok(())` for a grasp that passes.
-fn check(name: &str, rel: &str) -> Option<Result<(), String>> {
+/// The planner's answer on one scene and, for a grasp, its check against
+/// the labels; `None` where the scene is missing.
+fn check(name: &str, rel: &str, config: &PlannerConfig) -> Option<(Outcome, Result<(), String>)> {
     let path = common::data_file(rel)?;
     let pcd = read_pcd(&path).unwrap_or_else(|e| panic!("{rel}: {e}"));
     let labels = pcd.field("label").expect("OSD clouds have labels");
-    let config = PlannerConfig::default();
-    let p = plan(&pcd.cloud, &Isometry3::identity(), &config);
+    let p = plan(&pcd.cloud, &Isometry3::identity(), config);
     let Outcome::Grasp { grasp, .. } = &p.outcome else {
         eprintln!("{name}: {} ({})", p.outcome.name(), p.reason);
-        return None;
+        return Some((p.outcome.clone(), Ok(())));
     };
     let tcp_from_cloud = grasp.world_from_tcp().inverse();
     let mut between = std::collections::BTreeMap::<u32, usize>::new();
@@ -95,7 +96,7 @@ fn check(name: &str, rel: &str) -> Option<Result<(), String>> {
             continue;
         }
         let at = tcp_from_cloud * Point3::new(q[0] as f64, q[1] as f64, q[2] as f64);
-        match place(&at, grasp.opening_m, &config) {
+        match place(&at, grasp.opening_m, config) {
             Place::Between => *between.entry(label as u32).or_default() += 1,
             Place::Swept => *swept.entry(label as u32).or_default() += 1,
             Place::Clear => {}
@@ -139,18 +140,20 @@ fn check(name: &str, rel: &str) -> Option<Result<(), String>> {
     } else {
         Ok(())
     };
-    Some(verdict.map_err(|e| format!("{name} ({}): {e}", p.reason)))
+    Some((
+        p.outcome.clone(),
+        verdict.map_err(|e| format!("{name} ({}): {e}", p.reason)),
+    ))
 }
 
-#[test]
-fn every_grasp_on_the_labelled_osd_scenes_closes_on_one_object_and_sweeps_clear() {
+/// The 44 scenes as (name, path under the data folder); `None` where the
+/// data is missing.
+fn scenes() -> Option<Vec<(String, String)>> {
     let mut scenes: Vec<(String, String)> = ["learn0", "learn33"]
         .iter()
         .map(|n| (n.to_string(), format!("clouds/{n}.pcd")))
         .collect();
-    let Some(dir) = common::data_file("osd-learn") else {
-        return;
-    };
+    let dir = common::data_file("osd-learn")?;
     let mut more: Vec<(String, String)> = std::fs::read_dir(dir)
         .expect("osd-learn/ is readable")
         .filter_map(|e| {
@@ -165,27 +168,73 @@ fn every_grasp_on_the_labelled_osd_scenes_closes_on_one_object_and_sweeps_clear(
         44,
         "the 42 osd-learn scenes, learn0 and learn33"
     );
-    let mut grasped = 0;
-    let mut failures = Vec::new();
-    for (name, rel) in &scenes {
-        match check(name, rel) {
-            Some(Ok(())) => grasped += 1,
-            Some(Err(e)) => {
+    Some(scenes)
+}
+
+/// Every scene planned with `config`: the grasps answered, the bad ones,
+/// the next views.
+fn run_all(config: &PlannerConfig) -> Option<(usize, Vec<String>, Vec<String>)> {
+    let (mut grasped, mut failures, mut next_views) = (0, Vec::new(), Vec::new());
+    for (name, rel) in &scenes()? {
+        match check(name, rel, config) {
+            Some((Outcome::Grasp { .. }, verdict)) => {
                 grasped += 1;
-                failures.push(e);
+                failures.extend(verdict.err());
             }
-            None => {}
+            Some((Outcome::NextView { .. }, _)) => next_views.push(name.clone()),
+            _ => {}
         }
     }
+    Some((grasped, failures, next_views))
+}
+
+fn assert_no_bad_grasp(failures: &[String]) {
     assert!(
         failures.is_empty(),
         "{} bad grasps:\n{}",
         failures.len(),
         failures.join("\n")
     );
+}
+
+#[test]
+fn every_grasp_on_the_labelled_osd_scenes_closes_on_one_object_and_sweeps_clear() {
+    let Some((grasped, failures, _)) = run_all(&PlannerConfig::default()) else {
+        return;
+    };
+    assert_no_bad_grasp(&failures);
     assert!(
         grasped >= MIN_GRASPED,
-        "{grasped} of {} scenes grasped, fewer than {MIN_GRASPED}",
-        scenes.len()
+        "{grasped} of 44 scenes grasped, fewer than {MIN_GRASPED}"
+    );
+}
+
+#[test]
+fn on_the_last_view_no_scene_asks_for_another_and_every_grasp_still_closes_on_one_object() {
+    // Six scenes ask for a next view (2026-12-25). Told it is the robot's
+    // last, the planner asks for none and tries the footprint fallback on
+    // the object the view was for: none of the six holds it, so they are
+    // `no_grasp`. Tried on every candidate instead, the fallback grasped
+    // learn25's second, a bump of table 1.35 m away (labelled table), and
+    // the label check below failed.
+    let config = PlannerConfig::default();
+    let Some((before, _, asked)) = run_all(&config) else {
+        return;
+    };
+    let Some((grasped, failures, next_views)) = run_all(&config.for_last_view()) else {
+        return;
+    };
+    assert!(
+        !asked.is_empty(),
+        "no scene asks for a next view: nothing tested"
+    );
+    assert!(
+        next_views.is_empty(),
+        "next views on the last view: {next_views:?}"
+    );
+    assert_no_bad_grasp(&failures);
+    assert!(
+        grasped >= before,
+        "{grasped} grasped on the last view, {before} otherwise"
     );
 }

@@ -239,6 +239,57 @@ async fn real_clouds_with_joint_state_are_planned() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_on_the_last_view_is_answered_without_a_next_view() {
+    // The milk carton (real Kinect cloud), wider than the gripper from this
+    // view: a next view, unless the request says the robot will not look
+    // again; then `no_grasp`, the reason naming the key. Over gRPC and
+    // HTTP/JSON alike.
+    let Some(path) = common::data_file("clouds/milk.pcd") else {
+        return;
+    };
+    let cloud = graspd::cloud::read_cloud(&path).unwrap();
+    let server = Server::start(small_config()).await;
+    let mut grpc = server.grpc().await;
+    let pose = cloud.cloud_from_sensor;
+    let mut req = client::plan_request(
+        "ur5",
+        &cloud,
+        Encoding::Quantized,
+        Codec::Zstd,
+        None,
+        Some(&pose),
+        "milk",
+    )
+    .unwrap();
+    let first = grpc.plan(req.clone()).await.unwrap().into_inner();
+    assert_eq!(
+        first.outcome,
+        proto::Outcome::NextView as i32,
+        "{}",
+        first.reason
+    );
+    req.last_view = true;
+    let last = grpc.plan(req.clone()).await.unwrap().into_inner();
+    assert_eq!(
+        last.outcome,
+        proto::Outcome::NoGrasp as i32,
+        "{}",
+        last.reason
+    );
+    assert!(last.next_view.is_none());
+    assert!(
+        last.reason.contains("next_view.enabled is false"),
+        "{}",
+        last.reason
+    );
+    let (status, _, h) = server.post_json(&req, vec![]).await;
+    assert_eq!(status, 200, "{h}");
+    assert_eq!(h["outcome"], "no_grasp");
+    assert_eq!(h["reason"].as_str().unwrap(), last.reason);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_inputs_get_their_codes_and_name_the_field() {
     let mut config = small_config();
     config.limits.max_message_bytes = 4 << 20;

@@ -28,9 +28,11 @@ fn the_paper_fig10_box_is_grasped_within_two_views_and_holds() {
     for turn in [10.0, 25.0] {
         let (scene, target) = fig10_box(turn);
         let (_, q0) = reachable_first_view(&robot, &target).unwrap();
-        let mut plan = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>, _q: &[f64]| {
-            Ok(Answer::from(planner::plan(c, p, &robot.planner)))
-        };
+        let mut plan =
+            |c: &graspd::cloud::PointCloud,
+             p: &nalgebra::Isometry3<f64>,
+             _q: &[f64],
+             _last: bool| { Ok(Answer::from(planner::plan(c, p, &robot.planner))) };
         let ep = episode::run(&scene, &robot, &camera, &q0, 2, &mut plan).unwrap();
         assert!(
             matches!(ep.plan.outcome, Outcome::Grasp { .. }),
@@ -50,8 +52,13 @@ fn the_loop_runs_the_same_through_the_service() {
     let camera = Camera::xtion();
     let (scene, target) = fig10_box(25.0);
     let (_, q0) = reachable_first_view(&robot, &target).unwrap();
-    let mut local = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>, _q: &[f64]| {
-        Ok(Answer::from(planner::plan(c, p, &robot.planner)))
+    let last = robot.planner.for_last_view();
+    let mut local = |c: &graspd::cloud::PointCloud,
+                     p: &nalgebra::Isometry3<f64>,
+                     _q: &[f64],
+                     last_view: bool| {
+        let config = if last_view { &last } else { &robot.planner };
+        Ok(Answer::from(planner::plan(c, p, config)))
     };
     let here = episode::run(&scene, &robot, &camera, &q0, 2, &mut local).unwrap();
 
@@ -84,8 +91,11 @@ fn the_loop_runs_the_same_through_the_service() {
         })
         .unwrap()
         .max_encoding_message_size(64 << 20);
-    let mut remote = |c: &graspd::cloud::PointCloud, p: &nalgebra::Isometry3<f64>, _q: &[f64]| {
-        let req = client::plan_request(
+    let mut remote = |c: &graspd::cloud::PointCloud,
+                      p: &nalgebra::Isometry3<f64>,
+                      _q: &[f64],
+                      last_view: bool| {
+        let mut req = client::plan_request(
             "ur5",
             c,
             Encoding::Float32,
@@ -94,6 +104,7 @@ fn the_loop_runs_the_same_through_the_service() {
             Some(p),
             "loop",
         )?;
+        req.last_view = last_view;
         let resp = rt
             .block_on(grpc.plan(req))
             .map_err(|s| s.to_string())?

@@ -22,6 +22,8 @@ start_serve "$graspd" "$work"
 
 PYTHONPATH="$work/gen" "$work/venv/bin/python" examples/python/graspd_client.py \
   --addr "http://$addr/" --expect grasp
+PYTHONPATH="$work/gen" "$work/venv/bin/python" examples/python/graspd_client.py \
+  --addr "http://$addr/" --last-view --expect grasp
 
 stop_serve
 

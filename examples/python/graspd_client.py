@@ -193,6 +193,8 @@ def main():
     ap.add_argument("--tls-ca", help="TLS: the CA certificate (PEM) that signed graspd's")
     ap.add_argument("--tls-cert", help="mTLS: this client's certificate (PEM), with --tls-key")
     ap.add_argument("--tls-key", help="mTLS: this client's private key (PEM)")
+    ap.add_argument("--last-view", action="store_true",
+                    help="the robot will not look again: ask for no next view")
     ap.add_argument("--expect", choices=["grasp", "next_view", "no_object", "no_grasp"],
                     help="exit 1 unless the answer is this outcome (for tests)")
     args = ap.parse_args()
@@ -226,7 +228,8 @@ def main():
           f"joints {[j.name for j in robot.joints]}, "
           f"gripper opens to {robot.gripper.max_opening_m:.3f} m")
 
-    req = pb.PlanRequest(robot_id=args.robot, request_id="python-example")
+    req = pb.PlanRequest(robot_id=args.robot, request_id="python-example",
+                         last_view=args.last_view)
     if args.depth:
         if not (args.k and args.joints):
             ap.error("--depth needs --k and --joints")

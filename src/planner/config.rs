@@ -49,6 +49,14 @@ impl PlannerConfig {
         c.next_view.min_height_m = 0.0;
         c
     }
+
+    /// This configuration for the robot's last view: no next view
+    /// (`next_view.enabled = false`).
+    pub fn for_last_view(&self) -> Self {
+        let mut c = self.clone();
+        c.next_view.enabled = false;
+        c
+    }
 }
 
 /// The two-finger gripper. Defaults: the class of gripper the paper used for
@@ -340,6 +348,14 @@ pub struct NextViewConfig {
     /// helps and the answer is `no_grasp` (then `approach.footprint_fallback`
     /// may hold). 0 turns it off (the paper) [m].
     pub min_height_m: f64,
+    /// Whether the answer may be a next view. `false` where the robot will
+    /// not look again (its last view, `--last-view`, a request's
+    /// `last_view`): where a next view would be asked, the answer is
+    /// `no_grasp`, so the footprint fallback may hold
+    /// (`approach.footprint_fallback`). A next view the robot cannot take
+    /// is no answer at all. True in the paper, which always has a second
+    /// view.
+    pub enabled: bool,
 }
 
 impl Default for NextViewConfig {
@@ -348,6 +364,7 @@ impl Default for NextViewConfig {
             distance_m: 0.7,
             plane_threshold_m: 0.006,
             min_height_m: 0.1,
+            enabled: true,
         }
     }
 }

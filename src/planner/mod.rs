@@ -241,12 +241,17 @@ fn plan_inner(
             d,
         );
     };
-    let (outcome, reason) =
+    let (outcome, reason, view_refused) =
         no_grasp_answer(s, &view_pose, table.as_ref(), targets.len(), config, &mut d);
-    // Where no view can help, the first object the footprint fallback holds.
+    // Where no view can help, the first object the footprint fallback
+    // holds. Where a next view was refused (the robot's last view), only
+    // the object it was for: no other got a window either, and a far
+    // cluster of table noise (the OSD scene learn25's second candidate,
+    // 1.35 m away) is then the first the fallback holds.
     if matches!(outcome, Outcome::NoGrasp) {
+        let tried = if view_refused { 1 } else { unranked.len() };
         let held = config.approach.footprint_fallback.then(|| {
-            unranked.iter().find_map(|s| {
+            unranked.iter().take(tried).find_map(|s| {
                 footprint_fallback(&s.frames, &s.near, table.as_ref(), config).map(|fb| (s, fb))
             })
         });
@@ -802,7 +807,7 @@ fn no_grasp_answer(
     objects: usize,
     config: &PlannerConfig,
     d: &mut Diagnostics,
-) -> (Outcome, String) {
+) -> (Outcome, String, bool) {
     let f = &s.frames[0];
     fill_window_counts(d, f);
     // A window that passed every check up to the hand's and was then
@@ -845,12 +850,12 @@ fn no_grasp_answer(
             s.frames.len(),
             frame_failures(s)
         );
-        return (Outcome::NoGrasp, reason);
+        return (Outcome::NoGrasp, reason, false);
     }
     let contour = f.contour.as_ref();
     let zone = f.zone.as_ref();
     let (Some(contour), Some(zone)) = (contour, zone) else {
-        return (Outcome::NoGrasp, "empty object".into());
+        return (Outcome::NoGrasp, "empty object".into(), false);
     };
     let c = &f.counts;
     let trigger = if zone.graspable_rows() == 0 {
@@ -872,7 +877,7 @@ fn no_grasp_answer(
             f.evaluated.len(),
             summarize_rejections(&f.evaluated)
         );
-        return (Outcome::NoGrasp, reason);
+        return (Outcome::NoGrasp, reason, false);
     };
     let t = Instant::now();
     let frame = &f.candidate.frame;
@@ -913,19 +918,28 @@ fn no_grasp_answer(
                          table, under next_view.min_height_m = {:.3} m, so no view can help",
                         config.next_view.min_height_m
                     );
-                    return (Outcome::NoGrasp, reason);
+                    return (Outcome::NoGrasp, reason, false);
                 }
             };
+            if !config.next_view.enabled {
+                let reason = format!(
+                    "{why}{others}{objects_note}; a next view would be asked ({}{swapped}), but \
+                     next_view.enabled is false (the robot's last view)",
+                    rule_reason(&nv, config)
+                );
+                return (Outcome::NoGrasp, reason, true);
+            }
             let reason = format!(
                 "{why}{others}{objects_note}; {}{swapped}",
                 rule_reason(&nv, config)
             );
             let next_view = NextView::new(&nv, trigger);
-            (Outcome::NextView { next_view }, reason)
+            (Outcome::NextView { next_view }, reason, false)
         }
         None => (
             Outcome::NoGrasp,
             "no grasp and no main plane to choose a next view from".into(),
+            false,
         ),
     }
 }

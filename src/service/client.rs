@@ -640,6 +640,7 @@ pub fn plan_request(
         cloud: Some(body),
         sensor_pose: Some(sensor_pose),
         request_id: request_id.into(),
+        last_view: false,
     })
 }
 

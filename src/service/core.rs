@@ -154,6 +154,9 @@ pub struct PlanRequest {
     pub cloud: CloudBody,
     pub sensor: SensorPose,
     pub request_id: String,
+    /// The robot will not look again: no next view
+    /// (`next_view.enabled = false` for this request).
+    pub last_view: bool,
 }
 
 fn codec(v: i32, field: &str) -> Result<Codec, ServiceError> {
@@ -233,6 +236,7 @@ impl TryFrom<proto::PlanRequest> for PlanRequest {
             cloud,
             sensor_pose,
             request_id,
+            last_view,
         } = r;
         if robot_id.is_empty() {
             return Err(ServiceError::invalid("robot_id", "is required"));
@@ -382,6 +386,7 @@ impl TryFrom<proto::PlanRequest> for PlanRequest {
             cloud,
             sensor,
             request_id,
+            last_view,
         })
     }
 }
@@ -479,7 +484,11 @@ pub fn work(
     if panic_id.is_some_and(|id| id == req.request_id) {
         panic!("fault injection: request {:?}", req.request_id);
     }
-    let plan = planner::plan(&cloud, &world_from_sensor, &profile.planner);
+    let plan = if req.last_view && profile.planner.next_view.enabled {
+        planner::plan(&cloud, &world_from_sensor, &profile.planner.for_last_view())
+    } else {
+        planner::plan(&cloud, &world_from_sensor, &profile.planner)
+    };
     Ok((plan, world_from_sensor, decode_ms))
 }
 

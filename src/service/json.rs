@@ -93,6 +93,10 @@ pub struct PlanRequestJson {
     pub joint_state: Option<proto::JointState>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub world_from_sensor: Option<proto::Pose>,
+    /// The robot will not look again: never answer a next view; where one
+    /// would be asked, the footprint fallback's grasp or `no_grasp`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub last_view: bool,
 }
 
 use crate::service::error::ServiceError;
@@ -110,6 +114,7 @@ impl From<&proto::PlanRequest> for PlanRequestJson {
             depth: None,
             joint_state: None,
             world_from_sensor: None,
+            last_view: req.last_view,
         };
         match req.cloud.clone() {
             Some(Cloud::PointCloud(p)) => j.point_cloud = Some(p),
@@ -139,6 +144,7 @@ impl TryFrom<PlanRequestJson> for proto::PlanRequest {
             depth,
             joint_state,
             world_from_sensor,
+            last_view,
         } = j;
         let clouds = [
             point_cloud.map(Cloud::PointCloud),
@@ -170,6 +176,7 @@ impl TryFrom<PlanRequestJson> for proto::PlanRequest {
             cloud,
             sensor_pose,
             request_id,
+            last_view,
         })
     }
 }

@@ -169,10 +169,13 @@ pub fn run(
                     continue;
                 }
             };
+            let last = robot.planner.for_last_view();
             let mut plan = |cloud: &crate::cloud::PointCloud,
                             pose: &nalgebra::Isometry3<f64>,
-                            _joints: &[f64]| {
-                Ok(planner::plan(cloud, pose, &robot.planner).into())
+                            _joints: &[f64],
+                            last_view: bool| {
+                let config = if last_view { &last } else { &robot.planner };
+                Ok(planner::plan(cloud, pose, config).into())
             };
             let ep = episode::run(&scene, &robot, &camera, &q0, max_views, &mut plan)?;
             plan_ms += ep.plan_ms;

@@ -146,9 +146,10 @@ pub fn reach_view(
 }
 
 /// Plans on a cloud seen from a sensor pose, with the arm's joints at that
-/// view (what a robot sends): in-process, or through a server.
+/// view (what a robot sends) and whether it is the view limit's last (no
+/// next view can be taken): in-process, or through a server.
 pub type Planner<'a> =
-    dyn FnMut(&PointCloud, &Isometry3<f64>, &[f64]) -> Result<Answer, String> + 'a;
+    dyn FnMut(&PointCloud, &Isometry3<f64>, &[f64], bool) -> Result<Answer, String> + 'a;
 
 /// Runs one episode from joints `q0`.
 pub fn run(
@@ -179,7 +180,7 @@ pub fn run(
         view += 1;
         let world_from_sensor = chain.forward(&q) * robot.flange_from_sensor;
         let cloud = camera.render(scene, &world_from_sensor);
-        let plan = planner(&cloud, &world_from_sensor, &q)?;
+        let plan = planner(&cloud, &world_from_sensor, &q, view >= max_views.max(1))?;
         plan_ms += plan.plan_ms;
         let next = match &plan.outcome {
             Outcome::Grasp { grasp, .. } => {

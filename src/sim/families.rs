@@ -184,6 +184,10 @@ pub struct Execution<'a> {
     /// cameras as in a full run) but not played: one episode of a seed
     /// replays without the ones before it. The row counts the played ones.
     pub first: usize,
+    /// Plan the second view as the first, not told it is the last
+    /// (`next_view.enabled` left on): what a caller that does not pass
+    /// `last_view` gets, a next view there lost.
+    pub no_last_view: bool,
 }
 
 /// The kinds of frame a grasp comes from, as [`approach_kind`] names them.
@@ -682,6 +686,7 @@ pub fn run(
         dynamics,
         at_rest,
         first,
+        no_last_view,
     } = *execution;
     let actual = hand.unwrap_or(&config.gripper);
     let judge = |scene: &Scene, g: &Grasp| judge_with(scene, g, actual, &physics);
@@ -715,6 +720,12 @@ pub fn run(
             lifted: dynamics.then(Lifted::default),
         };
         let (mut plan_ms, mut views) = (0.0, 0usize);
+        // The second view is the last: no next view is asked from it.
+        let last = if no_last_view {
+            config.clone()
+        } else {
+            config.for_last_view()
+        };
         for k in 0..episodes {
             let (shape, label) = object(family, k, &mut rng, &ycb)?;
             let xy = [uniform(&mut rng, 0.3, 0.5), uniform(&mut rng, -0.2, 0.2)];
@@ -781,7 +792,7 @@ pub fn run(
             let mut view = 1;
             let held_before = row.held_2;
             loop {
-                let plan = planner::plan(&cloud, &pose, config);
+                let plan = planner::plan(&cloud, &pose, if view < 2 { config } else { &last });
                 plan_ms += plan.diagnostics.total_ms;
                 views += 1;
                 match &plan.outcome {
@@ -1458,6 +1469,44 @@ mod tests {
             with > without,
             "{with} held with the limit, {without} without"
         );
+    }
+
+    #[test]
+    fn a_teddy_asked_again_for_a_view_is_grasped_once_its_second_view_is_the_last() {
+        // Seed 117, the harsh sensor, at rest, toys #62: a teddy ×0.81
+        // seen from 74° above, whose windows are not parallel from either
+        // view. Planned as a first view, the second asks for a third and
+        // the episode is lost; told it is the last, the planner answers the
+        // footprint fallback, which the judge holds.
+        let row = |no_last_view| {
+            let execution = Execution {
+                at_rest: true,
+                first: 62,
+                no_last_view,
+                ..Execution::default()
+            };
+            let config = PlannerConfig::default();
+            run(
+                &["toys".to_string()],
+                63,
+                117,
+                &config,
+                Sensor::Harsh,
+                &execution,
+            )
+            .unwrap()[0]
+                .clone()
+        };
+        let (told, untold) = (row(false), row(true));
+        assert_eq!(untold.grasped, 0, "{:?}", untold.failures);
+        assert!(
+            untold.failures.iter().any(|(why, _)| why == "next view"),
+            "{:?}",
+            untold.failures
+        );
+        assert_eq!(told.grasped, 1, "{:?}", told.failures);
+        assert_eq!(told.held_2, 1, "{:?}", told.failures);
+        assert_eq!(told.held_1, 0);
     }
 
     #[test]

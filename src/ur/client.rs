@@ -527,7 +527,7 @@ pub fn run(
                 t.elapsed().as_secs_f64() * 1e3
             ),
         );
-        let req = encode(
+        let mut req = encode(
             &cloud,
             options,
             &names,
@@ -535,6 +535,9 @@ pub fn run(
             &format!("ur5-view-{view}"),
             log,
         )?;
+        // The view limit's last view: a next view could not be taken, so
+        // graspd answers its fallback grasp or no_grasp instead.
+        req.last_view = view >= options.max_views;
         let bytes = client::body_bytes(&req);
         let t = Instant::now();
         let resp = plan(req)?;
