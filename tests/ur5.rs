@@ -320,6 +320,9 @@ fn a_next_view_is_moved_to_over_urscript_and_seen_from() {
     };
     let session = session_on(paper, &world, &mut world.arm().unwrap(), |_| {}).unwrap();
     assert_eq!(session.views.len(), 2, "{:#?}", session.log);
+    // The second view is the default limit's last: sent as such.
+    let sent: Vec<bool> = session.views.iter().map(|v| v.last_view).collect();
+    assert_eq!(sent, [false, true]);
     let state = world.controller.state();
     assert!(
         state.programs[0].starts_with("def graspd_view():\n  movej(["),

@@ -799,7 +799,8 @@ fn fill_window_counts(d: &mut Diagnostics, f: &FrameSearch) {
 }
 
 /// No frame of any candidate object gave a grasp: a next view for the
-/// preferred object when another view can help, else no grasp.
+/// preferred object when another view can help, else no grasp. The third
+/// value is true where a view would help but `next_view.enabled` refused it.
 fn no_grasp_answer(
     s: &TargetSearch,
     view_pose: &Isometry3<f64>,

@@ -315,6 +315,8 @@ pub struct View {
     pub world_from_sensor: Isometry3<f64>,
     pub bytes: usize,
     pub round_trip_ms: f64,
+    /// Sent as the last view (`last_view`: no next view asked).
+    pub last_view: bool,
 }
 
 /// How a session ended.
@@ -538,6 +540,7 @@ pub fn run(
         // The view limit's last view: a next view could not be taken, so
         // graspd answers its fallback grasp or no_grasp instead.
         req.last_view = view >= options.max_views;
+        let last_view = req.last_view;
         let bytes = client::body_bytes(&req);
         let t = Instant::now();
         let resp = plan(req)?;
@@ -585,6 +588,7 @@ pub fn run(
             world_from_sensor,
             bytes,
             round_trip_ms,
+            last_view,
         });
         session.answer = Some(answer.clone());
         match &answer.outcome {
