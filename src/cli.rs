@@ -603,6 +603,7 @@ struct Conditions<'a> {
     at_rest: bool,
     /// Episodes before it are drawn, not played.
     first: usize,
+    /// The second view planned as the first (`--no-last-view`).
     no_last_view: bool,
 }
 

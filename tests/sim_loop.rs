@@ -52,14 +52,7 @@ fn the_loop_runs_the_same_through_the_service() {
     let camera = Camera::xtion();
     let (scene, target) = fig10_box(25.0);
     let (_, q0) = reachable_first_view(&robot, &target).unwrap();
-    let last = robot.planner.for_last_view();
-    let mut local = |c: &graspd::cloud::PointCloud,
-                     p: &nalgebra::Isometry3<f64>,
-                     _q: &[f64],
-                     last_view: bool| {
-        let config = if last_view { &last } else { &robot.planner };
-        Ok(Answer::from(planner::plan(c, p, config)))
-    };
+    let mut local = episode::in_process(&robot.planner);
     let here = episode::run(&scene, &robot, &camera, &q0, 2, &mut local).unwrap();
 
     let rt = tokio::runtime::Runtime::new().unwrap();

@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::episode::{self, reachable_first_view};
 use super::{Camera, Scene, Shape};
 use crate::planner::geom::SplitMix64;
-use crate::planner::{self, Outcome};
+use crate::planner::Outcome;
 use crate::robot::collide::{ArmModel, Obstacles};
 use crate::robot::motion::{self, Reach, Surroundings};
 use crate::robot::RobotProfile;
@@ -156,6 +156,7 @@ pub fn run(
         };
         let (mut mus, mut deltas, mut zdiffs) = (Vec::new(), Vec::new(), Vec::new());
         let (mut plan_ms, mut views_total) = (0.0, 0usize);
+        let mut plan = episode::in_process(&robot.planner);
         for _ in 0..poses {
             let xy = [0.45 + 0.15 * rng.unit(), -0.15 + 0.3 * rng.unit()];
             let yaw = rng.unit() * std::f64::consts::TAU;
@@ -168,14 +169,6 @@ pub fn run(
                     count(&mut row.stops, format!("start view unreachable: {e}"));
                     continue;
                 }
-            };
-            let last = robot.planner.for_last_view();
-            let mut plan = |cloud: &crate::cloud::PointCloud,
-                            pose: &nalgebra::Isometry3<f64>,
-                            _joints: &[f64],
-                            last_view: bool| {
-                let config = if last_view { &last } else { &robot.planner };
-                Ok(planner::plan(cloud, pose, config).into())
             };
             let ep = episode::run(&scene, &robot, &camera, &q0, max_views, &mut plan)?;
             plan_ms += ep.plan_ms;

@@ -11,7 +11,7 @@ use super::judge::{judge, Judgement};
 use super::{look_at, Camera, Scene};
 use crate::cloud::PointCloud;
 pub use crate::planner::Answer;
-use crate::planner::{NextView, Outcome};
+use crate::planner::{NextView, Outcome, PlannerConfig};
 use crate::robot::{IkOptions, RobotProfile};
 
 /// A UR5 pose with the arm up and the wrist pointing forward.
@@ -150,6 +150,19 @@ pub fn reach_view(
 /// next view can be taken): in-process, or through a server.
 pub type Planner<'a> =
     dyn FnMut(&PointCloud, &Isometry3<f64>, &[f64], bool) -> Result<Answer, String> + 'a;
+
+/// The planner in-process with `config`, and on the view limit's last view
+/// with [`PlannerConfig::for_last_view`] (no next view asked), as a robot
+/// that says so gets from the service.
+pub fn in_process(
+    config: &PlannerConfig,
+) -> impl FnMut(&PointCloud, &Isometry3<f64>, &[f64], bool) -> Result<Answer, String> + '_ {
+    let last = config.for_last_view();
+    move |cloud, pose, _joints, last_view| {
+        let config = if last_view { &last } else { config };
+        Ok(crate::planner::plan(cloud, pose, config).into())
+    }
+}
 
 /// Runs one episode from joints `q0`.
 pub fn run(

@@ -696,6 +696,12 @@ pub fn run(
             ycb.push(Shape::load(&p)?);
         }
     }
+    // The second view is the last: no next view is asked from it.
+    let last = if no_last_view {
+        config.clone()
+    } else {
+        config.for_last_view()
+    };
     let mut rows = Vec::new();
     for family in families {
         let mut rng = SplitMix64::new(
@@ -720,12 +726,6 @@ pub fn run(
             lifted: dynamics.then(Lifted::default),
         };
         let (mut plan_ms, mut views) = (0.0, 0usize);
-        // The second view is the last: no next view is asked from it.
-        let last = if no_last_view {
-            config.clone()
-        } else {
-            config.for_last_view()
-        };
         for k in 0..episodes {
             let (shape, label) = object(family, k, &mut rng, &ycb)?;
             let xy = [uniform(&mut rng, 0.3, 0.5), uniform(&mut rng, -0.2, 0.2)];
