@@ -58,7 +58,9 @@ struct Staged {
 
 fn staged(name: &str, config: &PlannerConfig) -> Staged {
     let (cloud, world_from_sensor) = input(name);
-    let iso = isolate::isolate(&cloud, config).expect("benchmark clouds have an object");
+    let axis = isolate::table_axis(&cloud, &world_from_sensor, config);
+    let iso =
+        isolate::isolate(&cloud, config, axis.as_ref()).expect("benchmark clouds have an object");
     let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
     let world: Vec<Point3<f64>> = iso.object.iter().map(|p| world_from_cloud * p).collect();
     let up = iso.table.map_or(Vector3::z(), |t| {
@@ -102,15 +104,19 @@ fn plan_total_paper(bencher: Bencher, name: &str) {
 
 #[divan::bench(args = INPUTS)]
 fn a_isolate(bencher: Bencher, name: &str) {
-    let (cloud, _) = input(name);
+    let (cloud, pose) = input(name);
     let config = PlannerConfig::default();
-    bencher.bench(|| isolate::isolate(black_box(&cloud), &config).map(|i| i.object.len()));
+    let axis = isolate::table_axis(&cloud, &pose, &config);
+    bencher.bench(|| {
+        isolate::isolate(black_box(&cloud), &config, axis.as_ref()).map(|i| i.object.len())
+    });
 }
 
 /// The cloud-frame points that stand above the table, as stage A sees them.
 fn above_table(name: &str, config: &PlannerConfig) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
-    let (cloud, _) = input(name);
-    let iso = isolate::isolate(&cloud, config).unwrap();
+    let (cloud, pose) = input(name);
+    let axis = isolate::table_axis(&cloud, &pose, config);
+    let iso = isolate::isolate(&cloud, config, axis.as_ref()).unwrap();
     let plane = iso.table.expect("benchmark scenes have a table").plane;
     let valid: Vec<Point3<f64>> = cloud
         .points
@@ -139,6 +145,9 @@ fn a1_ransac_table(bencher: Bencher, name: &str) {
         .copied()
         .collect();
     let c = &config.isolate;
+    // Kept level where the planner keeps it (a pose of the caller's).
+    let (cloud, pose) = input(name);
+    let axis = isolate::table_axis(&cloud, &pose, &config);
     bencher.bench(|| {
         let mut rng = graspd::planner::geom::SplitMix64::new(c.ransac_seed);
         graspd::planner::geom::ransac_plane(
@@ -146,6 +155,7 @@ fn a1_ransac_table(bencher: Bencher, name: &str) {
             c.ransac_threshold_m,
             c.ransac_iterations,
             usize::MAX,
+            axis.as_ref(),
             &mut rng,
         )
     });

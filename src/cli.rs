@@ -216,6 +216,12 @@ enum Command {
         /// plans: a next view asked there is lost.
         #[arg(long)]
         no_last_view: bool,
+        /// For `--families`: set the table in a room's corner — a 0.6 m
+        /// table, the floor 0.75 m under it and walls 6 cm past two of its
+        /// edges in the views (a wall the camera would stand behind left
+        /// out) — rather than a 1.6 × 1.2 m table with nothing past it.
+        #[arg(long)]
+        room: bool,
         /// For `--families`, instead of `--seed`: several seeds, as a list and
         /// ranges (`41-45`, `1,2,7-9`; at most 100), each run in full, then a
         /// table of graspd / the baseline per family and seed and the sums,
@@ -414,6 +420,7 @@ pub fn main() -> ExitCode {
             at_rest,
             first_episode,
             no_last_view,
+            room,
             seeds,
             json,
         } => match (families, config) {
@@ -430,6 +437,7 @@ pub fn main() -> ExitCode {
                     at_rest,
                     first: first_episode,
                     no_last_view,
+                    room,
                 },
                 config.as_deref(),
                 json,
@@ -442,6 +450,9 @@ pub fn main() -> ExitCode {
             ),
             (None, _) if first_episode > 0 => Err(
                 "--first-episode: applies with --families; the arm benchmark plays every pose".into(),
+            ),
+            (None, _) if room => Err(
+                "--room: applies with --families; the arm benchmark's table is the UR5's".into(),
             ),
             (None, _) if at_rest => Err(
                 "--at-rest: applies with --families; the arm benchmark's objects stand on flat bases".into(),
@@ -605,6 +616,8 @@ struct Conditions<'a> {
     first: usize,
     /// The second view planned as the first (`--no-last-view`).
     no_last_view: bool,
+    /// The table in a room's corner (`--room`).
+    room: bool,
 }
 
 fn run_families(
@@ -624,6 +637,7 @@ fn run_families(
         at_rest,
         first,
         no_last_view,
+        room,
     } = conditions;
     if first >= episodes {
         return Err(format!(
@@ -668,6 +682,7 @@ fn run_families(
                     at_rest,
                     first,
                     no_last_view,
+                    room,
                 },
             )
         })

@@ -1172,6 +1172,28 @@ fn sim_bench_lets_objects_come_to_rest_when_asked() {
     );
 }
 
+/// `--room` sets the families' table in a room's corner; without
+/// `--families` it is refused by name.
+#[test]
+fn sim_bench_sets_the_table_in_a_room_when_asked() {
+    let rows = sim_bench_json(&[
+        "--families",
+        "blocks",
+        "--poses",
+        "3",
+        "--seed",
+        "119",
+        "--room",
+    ]);
+    assert_eq!(rows[0]["episodes"].as_u64(), Some(3), "{rows:?}");
+    assert!(rows[0]["held_2"].as_u64().unwrap() >= 2, "{rows:?}");
+    let (ok, _, err) = graspd(&["sim-bench", "--room"]);
+    assert!(
+        !ok && err.contains("--room: applies with --families"),
+        "{err}"
+    );
+}
+
 /// Objects at rest are settled in rapier, whose V-HACD panics inside parry
 /// on some meshes (seed 98's fifteenth lying YCB object): the bench goes on
 /// with another voxelisation, and says nothing of it.

@@ -19,7 +19,7 @@ fn score(name: &str) {
         .map(|v| *v as u32)
         .collect();
     let config = PlannerConfig::default();
-    let iso = isolate(&pcd.cloud, &config).expect("a table scene isolates an object");
+    let iso = isolate(&pcd.cloud, &config, None).expect("a table scene isolates an object");
     let table = iso.table.expect("a table is found");
     let origin = pcd.cloud.sensor_origin();
     let (lo, hi) = (config.sensor.min_range_m, config.sensor.max_range_m);

@@ -357,3 +357,89 @@ fn degenerate_clouds_never_panic() {
         }
     }
 }
+
+/// A block on the 0.6 m table of `sim-bench --room`, seen from 0.75 m at
+/// `elevation_deg` and `azimuth_deg` (from the block, about z, from +x).
+fn block_in_a_rooms_corner(elevation_deg: f64, azimuth_deg: f64) -> View {
+    use graspd::sim::{families::camera_pose, Room, Scene};
+    let room = Room::default();
+    let block = Shape::Box {
+        x: 0.03,
+        y: 0.05,
+        z: 0.04,
+    };
+    let scene = Scene::tabletop_at(&block, [0.45, 0.1], 0.3).on_room_table(&room);
+    let target = nalgebra::Point3::new(0.45, 0.1, 0.02);
+    let world_from_sensor = camera_pose(
+        &target,
+        0.75,
+        elevation_deg.to_radians(),
+        azimuth_deg.to_radians(),
+    );
+    let seen = room.seen_from(
+        &scene,
+        &nalgebra::Point3::from(world_from_sensor.translation.vector),
+    );
+    View {
+        cloud: Camera::kinect().render(&seen, &world_from_sensor),
+        scene,
+        world_from_sensor,
+    }
+}
+
+#[test]
+fn in_a_rooms_corner_the_table_is_the_level_plane_and_the_block_on_it_is_grasped() {
+    // From 150° the camera looks past the block along the wall at +y, which
+    // fills more of the view than the table does (found by a scan of 84
+    // views; from the other 81 the block was grasped either way).
+    let mut wall_taken = 0;
+    for (elevation_deg, azimuth_deg) in [(25.0, 150.0), (30.0, 150.0), (35.0, 150.0), (30.0, 225.0)]
+    {
+        let v = block_in_a_rooms_corner(elevation_deg, azimuth_deg);
+        let on_block = |p: &Plan| match &p.outcome {
+            Outcome::Grasp { grasp, .. } => {
+                let at = grasp.world_from_tcp().translation.vector;
+                (at.x - 0.45).hypot(at.y - 0.1) < 0.03 && at.z > 0.0
+            }
+            _ => false,
+        };
+        let level = plan(&v.cloud, &v.world_from_sensor, &PlannerConfig::default());
+        assert!(
+            on_block(&level),
+            "{elevation_deg}°, {azimuth_deg}°: {}",
+            level.reason
+        );
+        // Any plane may be the table (the paper's rule): the biggest is a
+        // wall, and what "stands" on it is not the block.
+        let mut any = PlannerConfig::default();
+        any.isolate.max_table_tilt_rad = std::f64::consts::FRAC_PI_2;
+        let any = plan(&v.cloud, &v.world_from_sensor, &any);
+        wall_taken += usize::from(!on_block(&any));
+    }
+    assert!(
+        wall_taken >= 3,
+        "{wall_taken} views took a wall for the table"
+    );
+}
+
+#[test]
+fn a_world_whose_up_is_not_the_configured_one_still_finds_its_table() {
+    // No level plane by that up has an object on it: any plane is tried.
+    let v = view(
+        Shape::Box {
+            x: 0.03,
+            y: 0.05,
+            z: 0.04,
+        },
+        20.0,
+        40.0,
+    );
+    let mut sideways = PlannerConfig::default();
+    sideways.isolate.world_up = [1.0, 0.0, 0.0];
+    for config in [PlannerConfig::default(), sideways] {
+        let p = plan(&v.cloud, &v.world_from_sensor, &config);
+        let (grasp, _) = expect_grasp(&p);
+        let at = grasp.world_from_tcp().translation.vector;
+        assert!(at.xy().norm() < 0.03 && at.z > 0.0, "{at:?}: {}", p.reason);
+    }
+}

@@ -37,6 +37,7 @@ impl PlannerConfig {
         c.isolate.min_object_rise_m = 0.0;
         c.isolate.hidden_support = false;
         c.isolate.merge_overhangs = false;
+        c.isolate.max_table_tilt_rad = std::f64::consts::FRAC_PI_2;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
         c.search.overhang_ends = false;
@@ -198,6 +199,21 @@ pub struct IsolateConfig {
     /// than the tolerance; nothing floats, so the head belongs to what is
     /// under it. The paper's clusters are Euclidean only.
     pub merge_overhangs: bool,
+    /// Up in the world frame, where the caller gives the sensor's pose in a
+    /// frame of its own (`--world-from-sensor`, a robot's joints through its
+    /// FK): a robot's base frame has z up (ROS REP 103); an arm hung from the
+    /// ceiling has z down, the same axis. Read with `max_table_tilt_rad`.
+    pub world_up: [f64; 3],
+    /// The table is the biggest plane whose normal lies within this of
+    /// ±`world_up` [rad], where the world frame is the caller's. The biggest
+    /// plane of all may be a wall: in a room's corner behind a 0.6 m table
+    /// (`sim-bench --room`), seen from 25–40° above, it was, and the
+    /// "objects standing on it" were strips of the floor and the table's
+    /// edge (the family benchmark 97 → 73 %). A cloud planned in its own
+    /// frame (no pose given: the world is the file's frame) has no known
+    /// up, and any plane may be the table there. π/2 accepts any plane
+    /// always (the paper).
+    pub max_table_tilt_rad: f64,
 }
 
 impl Default for IsolateConfig {
@@ -224,6 +240,8 @@ impl Default for IsolateConfig {
             min_object_rise_m: 0.003,
             hidden_support: true,
             merge_overhangs: true,
+            world_up: [0.0, 0.0, 1.0],
+            max_table_tilt_rad: 0.5,
         }
     }
 }
@@ -881,6 +899,19 @@ impl PlannerConfig {
         }
         non_negative("isolate.min_object_height_m", i.min_object_height_m, 10.0)?;
         non_negative("isolate.min_object_rise_m", i.min_object_rise_m, 1.0)?;
+        let up = i.world_up.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(up.is_finite() && (1e-6..=1e6).contains(&up)) {
+            return Err(out_of_range(
+                "isolate.world_up",
+                up,
+                "its length must be finite and non-zero: a direction, as [x, y, z]",
+            ));
+        }
+        positive(
+            "isolate.max_table_tilt_rad",
+            i.max_table_tilt_rad,
+            std::f64::consts::FRAC_PI_2,
+        )?;
         if i.cluster_tolerance_m < i.voxel_size_m {
             return Err(out_of_range(
                 "isolate.cluster_tolerance_m",
@@ -1081,6 +1112,21 @@ mod tests {
                 PlannerConfig::from_toml(&format!("[approach]\n{key} = {value}\n")).unwrap_err();
             assert!(e.to_string().contains(&format!("approach.{key}")), "{e}");
         }
+        for (key, value) in [
+            ("world_up", "[0.0, 0.0, 0.0]"),
+            ("world_up", "[0.0, 0.0, nan]"),
+            ("max_table_tilt_rad", "0.0"),
+            ("max_table_tilt_rad", "1.6"),
+        ] {
+            let e = PlannerConfig::from_toml(&format!("[isolate]\n{key} = {value}\n")).unwrap_err();
+            assert!(e.to_string().contains(&format!("isolate.{key}")), "{e}");
+        }
+        let c = PlannerConfig::from_toml("[isolate]\nworld_up = [0.0, 0.0, -2.0]\n").unwrap();
+        assert_eq!(
+            c.isolate.world_up,
+            [0.0, 0.0, -2.0],
+            "any length, either way"
+        );
     }
 
     #[test]

@@ -199,16 +199,36 @@ impl Plane {
     }
 }
 
-/// RANSAC for the plane with the most points within `threshold` of it.
+/// Which planes RANSAC may return: those whose normal lies within
+/// `max_tilt_rad` of the axis `up`, either way along it (PCL's
+/// perpendicular-plane model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlaneAxis {
+    pub up: Unit<Vector3<f64>>,
+    pub max_tilt_rad: f64,
+}
+
+impl PlaneAxis {
+    /// Whether a plane with this normal is within the tilt.
+    pub fn admits(&self, normal: &Unit<Vector3<f64>>) -> bool {
+        normal.dot(&self.up).abs() >= self.max_tilt_rad.cos()
+    }
+}
+
+/// RANSAC for the plane with the most points within `threshold` of it,
+/// among those `axis` admits (any plane without one).
 ///
 /// Hypotheses are scored on at most `sample` points drawn from `points`; the
-/// winner is refined by least squares on its inliers among those. Returns the
-/// plane and its inlier count over the sample.
+/// winner is refined by least squares on its inliers among those (the
+/// refinement kept only where `axis` still admits it). Returns the plane and
+/// its inlier count over the sample; `None` where no hypothesis was a plane
+/// `axis` admits.
 pub fn ransac_plane(
     points: &[Point3<f64>],
     threshold: f64,
     iterations: u32,
     sample: usize,
+    axis: Option<&PlaneAxis>,
     rng: &mut SplitMix64,
 ) -> Option<(Plane, usize)> {
     if points.len() < 3 {
@@ -229,6 +249,9 @@ pub fn ransac_plane(
         let Some(plane) = Plane::through(a, b, c) else {
             continue;
         };
+        if axis.is_some_and(|x| !x.admits(&plane.normal)) {
+            continue;
+        }
         let score = subset
             .iter()
             .filter(|p| plane.distance(p).abs() <= threshold)
@@ -240,7 +263,11 @@ pub fn ransac_plane(
     let (mut plane, _) = best?;
     // Refine twice by least squares on the inliers, then count them.
     for _ in 0..2 {
-        plane = plane.refit(points, threshold).0;
+        let refit = plane.refit(points, threshold).0;
+        if axis.is_some_and(|x| !x.admits(&refit.normal)) {
+            break;
+        }
+        plane = refit;
     }
     let count = points
         .iter()
@@ -349,10 +376,39 @@ mod tests {
             .map(|_| Point3::new(rng.unit(), rng.unit(), 0.5 + 0.001 * rng.normal()))
             .collect();
         pts.extend((0..500).map(|_| Point3::new(rng.unit(), rng.unit(), rng.unit())));
-        let (plane, n) = ransac_plane(&pts, 0.005, 100, 1000, &mut rng).unwrap();
+        let (plane, n) = ransac_plane(&pts, 0.005, 100, 1000, None, &mut rng).unwrap();
         assert!(plane.normal.z.abs() > 0.999);
         assert!((plane.distance(&Point3::new(0.3, 0.3, 0.5))).abs() < 1e-3);
         assert!(n >= 2000);
+    }
+
+    #[test]
+    fn ransac_kept_to_an_axis_finds_the_smaller_level_plane_beside_a_bigger_wall() {
+        let mut rng = SplitMix64::new(11);
+        // A table at z = 0 (1500 points) and a wall at x = 1 (2500).
+        let mut pts: Vec<Point3<f64>> = (0..1500)
+            .map(|_| Point3::new(rng.unit(), rng.unit(), 0.001 * rng.normal()))
+            .collect();
+        pts.extend((0..2500).map(|_| Point3::new(1.0, 2.0 * rng.unit(), rng.unit())));
+        let (wall, _) = ransac_plane(&pts, 0.005, 100, 1000, None, &mut rng).unwrap();
+        assert!(wall.normal.x.abs() > 0.999, "{:?}", wall.normal);
+        let level = PlaneAxis {
+            up: Vector3::z_axis(),
+            max_tilt_rad: 0.5,
+        };
+        let (table, n) = ransac_plane(&pts, 0.005, 100, 1000, Some(&level), &mut rng).unwrap();
+        assert!(table.normal.z.abs() > 0.999, "{:?}", table.normal);
+        assert!(n >= 300, "{n} inliers of a 1000-point sample");
+        // Either way along the axis: an arm hung from the ceiling.
+        let down = PlaneAxis {
+            up: -Vector3::z_axis(),
+            ..level
+        };
+        let (t, _) = ransac_plane(&pts, 0.005, 100, 1000, Some(&down), &mut rng).unwrap();
+        assert!(t.normal.z.abs() > 0.999);
+        // The wall alone has no level plane.
+        let walls: Vec<Point3<f64>> = pts.iter().filter(|p| p.x == 1.0).copied().collect();
+        assert!(ransac_plane(&walls, 0.005, 100, 1000, Some(&level), &mut rng).is_none());
     }
 
     #[test]

@@ -12,15 +12,18 @@
 //! A plane counts as the table only when an object stands on it: a cluster on
 //! the sensor's side, object-sized, whose lowest point is within
 //! `support_gap_m` of the plane. That is what keeps a carton's front face, a
-//! wall or a floor seen from afar from being taken for a table.
+//! wall or a floor seen from afar from being taken for a table. Where the
+//! world's up is known (the caller's frame, [`table_axis`]), planes level
+//! within `max_table_tilt_rad` are tried first: a wall near the table has
+//! strips of floor and table edge "standing" on it.
 
 use std::ops::Range;
 
-use nalgebra::{Point3, Unit, Vector3};
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use rustc_hash::FxHashMap;
 
 use super::config::{CloudMode, IsolateConfig, PlannerConfig, TargetSelect};
-use super::geom::{floor_i64, principal, ransac_plane, Plane, SplitMix64};
+use super::geom::{floor_i64, principal, ransac_plane, Plane, PlaneAxis, SplitMix64};
 use crate::cloud::{is_finite, PointCloud};
 
 /// Coordinates beyond this are treated as invalid [m] (keeps voxel keys exact).
@@ -194,7 +197,40 @@ fn to_point(p: &[f32; 3]) -> Point3<f64> {
 }
 
 /// Runs stage A on `cloud`.
-pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, NoObject> {
+/// The axis level planes keep to, tried first for the table, in the cloud
+/// frame: ±the world's up (`isolate.world_up`) within
+/// `isolate.max_table_tilt_rad`, where the world frame is the caller's.
+/// `None` (any plane) where the world's axes are the cloud file's (no pose
+/// given: up is not known) or the sensor's (whose z is the optical axis,
+/// never up for a camera that sees a table), or the tilt is π/2 (the
+/// paper).
+pub fn table_axis(
+    cloud: &PointCloud,
+    world_from_sensor: &Isometry3<f64>,
+    config: &PlannerConfig,
+) -> Option<PlaneAxis> {
+    let cfg = &config.isolate;
+    let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
+    let own_axes =
+        world_from_cloud.rotation.angle() < 1e-9 || world_from_sensor.rotation.angle() < 1e-9;
+    if own_axes || cfg.max_table_tilt_rad >= std::f64::consts::FRAC_PI_2 {
+        return None;
+    }
+    let up = world_from_cloud.rotation.inverse() * Vector3::from(cfg.world_up);
+    Some(PlaneAxis {
+        up: Unit::try_new(up, 1e-9)?,
+        max_tilt_rad: cfg.max_table_tilt_rad,
+    })
+}
+
+/// Stage A. `level`: the planes tried first for the table
+/// ([`table_axis`]); where none of them has an object standing on it, any
+/// plane is, as with `None`.
+pub fn isolate(
+    cloud: &PointCloud,
+    config: &PlannerConfig,
+    level: Option<&PlaneAxis>,
+) -> Result<Isolated, NoObject> {
     let cfg = &config.isolate;
     let origin = cloud.sensor_origin();
     let axis = Unit::new_normalize(cloud.cloud_from_sensor.rotation * Vector3::z());
@@ -259,122 +295,136 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
     let at = |i: &u32| to_point(&cloud.points[*i as usize]);
 
     if !segmented_only {
-        let mut rng = SplitMix64::new(cfg.ransac_seed);
-        // Points not yet explained by a rejected plane; the first try uses all.
-        let mut remaining: Option<Vec<u32>> = None;
-        for _ in 0..cfg.max_planes {
-            counts.planes_tried += 1;
-            let pool = remaining.as_deref().unwrap_or(&valid);
-            // RANSAC and its least-squares refinement run on a random sample;
-            // the full cloud is classified once, below.
-            let n = pool.len().min(cfg.ransac_sample_points as usize);
-            let sample: Vec<Point3<f64>> = if n == pool.len() {
-                pool.iter().map(at).collect()
-            } else {
-                (0..n).map(|_| at(&pool[rng.below(pool.len())])).collect()
-            };
-            let Some((plane, _)) = ransac_plane(
-                &sample,
-                cfg.ransac_threshold_m,
-                cfg.ransac_iterations,
-                usize::MAX,
-                &mut rng,
-            ) else {
-                break;
-            };
-            let plane = plane.facing(&origin);
-            let margin = match cfg.table_margin_m {
-                Some(m) => TableMargin::fixed(m),
-                None => TableMargin::from_inliers(&sample, &plane, &origin, cfg.ransac_threshold_m),
-            };
-            // No point farther than reach + extent can belong to a reachable
-            // object: leave the background out of voxels and clusters.
-            let far2 = (cfg.max_object_distance_m + cfg.max_object_extent_m).powi(2);
-            let mut inliers = 0;
-            let mut above: Vec<Point3<f64>> = Vec::new();
-            for i in &valid {
-                let p = at(i);
-                let d = plane.distance(&p);
-                if d.abs() <= cfg.ransac_threshold_m {
-                    inliers += 1;
+        // Level planes first; then, where none has an object on it, any
+        // plane (a world whose up is not `isolate.world_up` keeps its table).
+        let passes: &[Option<&PlaneAxis>] = if level.is_some() {
+            &[level, None]
+        } else {
+            &[None]
+        };
+        for &level in passes {
+            let mut rng = SplitMix64::new(cfg.ransac_seed);
+            // Points not yet explained by a rejected plane; the first try uses all.
+            let mut remaining: Option<Vec<u32>> = None;
+            for _ in 0..cfg.max_planes {
+                counts.planes_tried += 1;
+                let pool = remaining.as_deref().unwrap_or(&valid);
+                // RANSAC and its least-squares refinement run on a random sample;
+                // the full cloud is classified once, below.
+                let n = pool.len().min(cfg.ransac_sample_points as usize);
+                let sample: Vec<Point3<f64>> = if n == pool.len() {
+                    pool.iter().map(at).collect()
+                } else {
+                    (0..n).map(|_| at(&pool[rng.below(pool.len())])).collect()
+                };
+                let Some((plane, _)) = ransac_plane(
+                    &sample,
+                    cfg.ransac_threshold_m,
+                    cfg.ransac_iterations,
+                    usize::MAX,
+                    level,
+                    &mut rng,
+                ) else {
+                    break;
+                };
+                let plane = plane.facing(&origin);
+                let margin = match cfg.table_margin_m {
+                    Some(m) => TableMargin::fixed(m),
+                    None => {
+                        TableMargin::from_inliers(&sample, &plane, &origin, cfg.ransac_threshold_m)
+                    }
+                };
+                // No point farther than reach + extent can belong to a reachable
+                // object: leave the background out of voxels and clusters.
+                let far2 = (cfg.max_object_distance_m + cfg.max_object_extent_m).powi(2);
+                let mut inliers = 0;
+                let mut above: Vec<Point3<f64>> = Vec::new();
+                for i in &valid {
+                    let p = at(i);
+                    let d = plane.distance(&p);
+                    if d.abs() <= cfg.ransac_threshold_m {
+                        inliers += 1;
+                    }
+                    if d <= margin.least() || d > cfg.max_object_height_m {
+                        continue;
+                    }
+                    let r2 = (p - origin).norm_squared();
+                    if r2 <= far2 && d > margin.at(r2.sqrt()) {
+                        above.push(p);
+                    }
                 }
-                if d <= margin.least() || d > cfg.max_object_height_m {
-                    continue;
+                if inliers < cfg.min_table_points as usize {
+                    break;
                 }
-                let r2 = (p - origin).norm_squared();
-                if r2 <= far2 && d > margin.at(r2.sqrt()) {
-                    above.push(p);
+                let voxels = voxel_grid(&above, cfg.voxel_size_m);
+                let mut clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
+                if cfg.merge_overhangs {
+                    clusters = merge_overhangs(clusters, &voxels, &plane, cfg);
                 }
-            }
-            if inliers < cfg.min_table_points as usize {
-                break;
-            }
-            let voxels = voxel_grid(&above, cfg.voxel_size_m);
-            let mut clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
-            if cfg.merge_overhangs {
-                clusters = merge_overhangs(clusters, &voxels, &plane, cfg);
-            }
-            let candidates: Vec<&Vec<usize>> = clusters
-                .iter()
-                .filter(|c| is_object_sized(c, &voxels, cfg))
-                .filter(|c| within_reach(c, &voxels, &origin, cfg))
-                .filter(|c| {
-                    // Lowest and highest over the plane, and how far the
-                    // highest clears the margin where it is, in one pass; the
-                    // rise is only read when its limit is on.
-                    let check_rise = cfg.min_object_rise_m > 0.0;
-                    let (lowest, highest, rise) = c.iter().fold(
-                        (f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
-                        |(lo, hi, rise), &i| {
-                            let p = &voxels[i].0;
-                            let d = plane.distance(p);
-                            let r = if check_rise {
-                                rise.max(d - margin.at((p - origin).norm()))
-                            } else {
-                                rise
-                            };
-                            (lo.min(d), hi.max(d), r)
-                        },
+                let candidates: Vec<&Vec<usize>> = clusters
+                    .iter()
+                    .filter(|c| is_object_sized(c, &voxels, cfg))
+                    .filter(|c| within_reach(c, &voxels, &origin, cfg))
+                    .filter(|c| {
+                        // Lowest and highest over the plane, and how far the
+                        // highest clears the margin where it is, in one pass; the
+                        // rise is only read when its limit is on.
+                        let check_rise = cfg.min_object_rise_m > 0.0;
+                        let (lowest, highest, rise) = c.iter().fold(
+                            (f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
+                            |(lo, hi, rise), &i| {
+                                let p = &voxels[i].0;
+                                let d = plane.distance(p);
+                                let r = if check_rise {
+                                    rise.max(d - margin.at((p - origin).norm()))
+                                } else {
+                                    rise
+                                };
+                                (lo.min(d), hi.max(d), r)
+                            },
+                        );
+                        let standing = lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
+                            || (cfg.hidden_support
+                                && foot_hidden(c, &voxels, &plane, &origin, cfg));
+                        standing
+                            && highest >= cfg.min_object_height_m
+                            && (!check_rise || rise >= cfg.min_object_rise_m)
+                    })
+                    .collect();
+                let ordered = select(&candidates, &voxels, &origin, &axis, config);
+                if let Some((target, others)) = ordered.split_first() {
+                    counts.table_inliers = inliers;
+                    counts.above_table = above.len();
+                    counts.voxels = voxels.len();
+                    counts.clusters = clusters.len();
+                    let mut isolated = finish(
+                        Segmentation::Table,
+                        Some(Table { plane, inliers }),
+                        target,
+                        others,
+                        &voxels,
+                        counts,
+                        cfg.voxel_size_m,
                     );
-                    let standing = lowest <= cfg.ransac_threshold_m + cfg.support_gap_m
-                        || (cfg.hidden_support && foot_hidden(c, &voxels, &plane, &origin, cfg));
-                    standing
-                        && highest >= cfg.min_object_height_m
-                        && (!check_rise || rise >= cfg.min_object_rise_m)
-                })
-                .collect();
-            let ordered = select(&candidates, &voxels, &origin, &axis, config);
-            if let Some((target, others)) = ordered.split_first() {
-                counts.table_inliers = inliers;
-                counts.above_table = above.len();
-                counts.voxels = voxels.len();
-                counts.clusters = clusters.len();
-                let mut isolated = finish(
-                    Segmentation::Table,
-                    Some(Table { plane, inliers }),
-                    target,
-                    others,
-                    &voxels,
-                    counts,
-                    cfg.voxel_size_m,
-                );
-                isolated.table_margin_m = margin.least();
-                return Ok(isolated);
+                    isolated.table_margin_m = margin.least();
+                    return Ok(isolated);
+                }
+                let rest: Vec<u32> = pool
+                    .iter()
+                    .filter(|i| plane.distance(&at(i)).abs() > cfg.ransac_threshold_m)
+                    .copied()
+                    .collect();
+                if rest.len() < cfg.min_table_points as usize {
+                    break;
+                }
+                remaining = Some(rest);
             }
-            let rest: Vec<u32> = pool
-                .iter()
-                .filter(|i| plane.distance(&at(i)).abs() > cfg.ransac_threshold_m)
-                .copied()
-                .collect();
-            if rest.len() < cfg.min_table_points as usize {
-                break;
-            }
-            remaining = Some(rest);
         }
         if cfg.mode == CloudMode::Scene {
             return Err(NoObject {
                 reason: format!(
-                    "no table plane with an object standing on it within reach (tried {} planes)",
+                    "no table plane with an object standing on it within reach (tried {} \
+                     planes)",
                     counts.planes_tried
                 ),
                 counts,
@@ -396,8 +446,8 @@ pub fn isolate(cloud: &PointCloud, config: &PlannerConfig) -> Result<Isolated, N
         if extent > cfg.max_object_extent_m {
             return Err(NoObject {
                 reason: format!(
-                    "no table plane with an object standing on it within reach (tried {} planes), \
-                     and the cloud spans {extent:.2} m, more than isolate.max_object_extent_m = {} \
+                    "no table plane with an object standing on it within reach (tried {} \
+                     planes), and the cloud spans {extent:.2} m, more than isolate.max_object_extent_m = {} \
                      m, so it is not one segmented object",
                     counts.planes_tried, cfg.max_object_extent_m
                 ),
@@ -849,6 +899,35 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
 mod tests {
     use super::*;
     use crate::planner::geom::SplitMix64;
+
+    #[test]
+    fn the_table_is_kept_level_only_in_a_frame_of_the_callers() {
+        let cloud = PointCloud::unorganized(vec![[0.0, 0.0, 1.0]]);
+        let config = PlannerConfig::default();
+        // The cloud's own frame: a camera's, whose up is not known.
+        assert_eq!(table_axis(&cloud, &Isometry3::identity(), &config), None);
+        // The sensor's frame, for a cloud stored turned (a PCD's VIEWPOINT).
+        let turned = PointCloud {
+            cloud_from_sensor: Isometry3::rotation(Vector3::x() * std::f64::consts::PI),
+            ..cloud.clone()
+        };
+        assert_eq!(table_axis(&turned, &Isometry3::identity(), &config), None);
+        // A camera looking straight down from 1 m: the world's up is the
+        // optical frame's −z.
+        let down = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 1.0),
+            nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        );
+        let axis = table_axis(&cloud, &down, &config).expect("a pose of the caller's");
+        assert!(
+            (axis.up.into_inner() + Vector3::z()).norm() < 1e-9,
+            "{:?}",
+            axis.up
+        );
+        assert_eq!(axis.max_tilt_rad, config.isolate.max_table_tilt_rad);
+        // π/2 takes any plane: the paper.
+        assert_eq!(table_axis(&cloud, &down, &PlannerConfig::paper()), None);
+    }
 
     #[test]
     fn a_floating_cluster_joins_the_one_under_it_only() {

@@ -147,7 +147,8 @@ fn plan_inner(
 
     // A. Isolate the object (cloud frame).
     let t = Instant::now();
-    let isolated = isolate::isolate(cloud, config);
+    let axis = isolate::table_axis(cloud, world_from_sensor, config);
+    let isolated = isolate::isolate(cloud, config, axis.as_ref());
     d.isolate_ms = ms(t);
     let isolated = match isolated {
         Ok(i) => i,

@@ -118,7 +118,7 @@ pub fn next_view(
 ) -> Option<NextViewPlan> {
     let nv = &config.next_view;
     let mut rng = SplitMix64::new(config.isolate.ransac_seed ^ 0x4e56);
-    let (plane, _) = ransac_plane(points, nv.plane_threshold_m, 200, 2000, &mut rng)?;
+    let (plane, _) = ransac_plane(points, nv.plane_threshold_m, 200, 2000, None, &mut rng)?;
     let inliers: Vec<Vector2<f64>> = points
         .iter()
         .filter(|p| plane.distance(p).abs() <= nv.plane_threshold_m)

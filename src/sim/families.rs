@@ -9,6 +9,7 @@
 //! baseline: top-down at the centre of the object's footprint, fully open,
 //! closing across its narrow side.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
@@ -19,7 +20,7 @@ use super::dynamics;
 use super::judge::{judge_with, Bound, ExecutionError, Failure, Judgement, Physics};
 use super::mesh::Mesh;
 use super::oracle;
-use super::{look_at, Camera, Noise, Scene, Sensor, Shape};
+use super::{look_at, Camera, Noise, Room, Scene, Sensor, Shape};
 use crate::cloud::PointCloud;
 use crate::planner::approach::footprint_rectangle;
 use crate::planner::config::{GripperConfig, PlannerConfig};
@@ -188,6 +189,9 @@ pub struct Execution<'a> {
     /// (`next_view.enabled` left on): what a caller that does not pass
     /// `last_view` gets, a next view there lost.
     pub no_last_view: bool,
+    /// Set the table in a room's corner ([`Room`]): a 0.6 m table, the
+    /// floor under it and walls past two of its edges in the views.
+    pub room: bool,
 }
 
 /// The kinds of frame a grasp comes from, as [`approach_kind`] names them.
@@ -612,6 +616,14 @@ pub fn camera_pose(
     look_at(&(target + dir * distance), target, &Vector3::z())
 }
 
+/// What a camera at `pose` sees of `scene`: in `room` where there is one.
+fn seen<'a>(room: Option<&Room>, scene: &'a Scene, pose: &Isometry3<f64>) -> Cow<'a, Scene> {
+    match room {
+        Some(r) => Cow::Owned(r.seen_from(scene, &Point3::from(pose.translation.vector))),
+        None => Cow::Borrowed(scene),
+    }
+}
+
 /// The naive baseline: top-down at the centre of the isolated object's
 /// footprint rectangle (least area), opened as wide as the gripper opens,
 /// closing across the rectangle's short side, the fingertips a finger
@@ -625,7 +637,8 @@ pub fn naive_grasp(
     world_from_sensor: &Isometry3<f64>,
     config: &PlannerConfig,
 ) -> Option<Grasp> {
-    let iso = isolate::isolate(cloud, config).ok()?;
+    let axis = isolate::table_axis(cloud, world_from_sensor, config);
+    let iso = isolate::isolate(cloud, config, axis.as_ref()).ok()?;
     let world_from_cloud = world_from_sensor * cloud.cloud_from_sensor.inverse();
     let pts: Vec<Point3<f64>> = iso.object.iter().map(|p| world_from_cloud * p).collect();
     let table = iso.table.map(|t| t.plane.transformed(&world_from_cloud))?;
@@ -687,7 +700,9 @@ pub fn run(
         at_rest,
         first,
         no_last_view,
+        room,
     } = *execution;
+    let room = room.then(Room::default);
     let actual = hand.unwrap_or(&config.gripper);
     let judge = |scene: &Scene, g: &Grasp| judge_with(scene, g, actual, &physics);
     let mut ycb = Vec::new();
@@ -739,6 +754,9 @@ pub fn run(
                 continue;
             }
             let mut scene = Scene::tabletop_at(&shape, xy, yaw);
+            if let Some(r) = &room {
+                scene = scene.on_room_table(r);
+            }
             let mut target = Point3::new(xy[0], xy[1], scene.objects_height() / 2.0);
             if at_rest {
                 scene = dynamics::settle(&scene, &physics);
@@ -754,7 +772,7 @@ pub fn run(
                 ..Camera::xtion()
             };
             let mut pose = camera_pose(&target, distance, elevation, azimuth);
-            let first = camera.render(&scene, &pose);
+            let first = camera.render(&seen(room.as_ref(), &scene, &pose), &pose);
             // The arm's error, the same draw for graspd and the baseline.
             let arm = SplitMix64::new(seed ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407));
             let oracle = oracle::first_holding(
@@ -869,7 +887,7 @@ pub fn run(
                             .find(|p| p.translation.vector.z > 0.1);
                         if let Some(p) = next {
                             pose = p;
-                            cloud = camera.render(&scene, &pose);
+                            cloud = camera.render(&seen(room.as_ref(), &scene, &pose), &pose);
                             view += 1;
                             continue;
                         }

@@ -16,7 +16,7 @@ pub mod oracle;
 mod scene;
 
 pub use camera::{look_at, Camera, Noise, Sensor};
-pub use scene::{Hit, Primitive, Scene, Shape};
+pub use scene::{Hit, Primitive, Room, Scene, Shape};
 
 use nalgebra::{Isometry3, Point3, Vector3};
 

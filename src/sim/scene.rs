@@ -223,6 +223,65 @@ impl Shape {
     }
 }
 
+/// A table in a room's corner, as a camera sees it: the table top a
+/// `table_half` × 2 square, a floor `floor_depth` under it, and two walls
+/// `wall_gap` past its +x and +y edges. Only seen: the walls and the
+/// floor are added for the camera ([`Room::seen_from`]), and the judge and
+/// the rigid-body check grasp the object on its table as before (the
+/// family benchmark's objects stand 16 cm or more from a wall).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Room {
+    pub table_center: [f64; 2],
+    pub table_half: f64,
+    pub floor_depth: f64,
+    pub wall_gap: f64,
+}
+
+impl Default for Room {
+    /// The family benchmark's (`sim-bench --room`): a 0.6 m table whose
+    /// middle is where the objects are placed (x 0.3–0.5, y ±0.2), 0.75 m
+    /// over the floor, walls 6 cm past it.
+    fn default() -> Self {
+        Self {
+            table_center: [0.4, 0.0],
+            table_half: 0.3,
+            floor_depth: 0.75,
+            wall_gap: 0.06,
+        }
+    }
+}
+
+impl Room {
+    /// `scene` with the floor and the walls a camera at `camera` sees: a
+    /// wall the camera would stand behind is left out (a wrist camera
+    /// 0.5–0.9 m from the object is often past where a wall 0.2–0.4 m
+    /// behind it would stand; a real one is not inside it).
+    pub fn seen_from(&self, scene: &Scene, camera: &Point3<f64>) -> Scene {
+        let mut seen = scene.clone();
+        let [cx, cy] = self.table_center;
+        seen.primitives.push(Primitive::Table {
+            center: Point3::new(cx, cy, -self.floor_depth),
+            half_x: 5.0,
+            half_y: 5.0,
+        });
+        let edge = self.table_half + self.wall_gap;
+        let (thick, span, height) = (0.01, 5.0, 2.0);
+        if camera.x < cx + edge {
+            seen.primitives.push(Primitive::Cuboid {
+                world_from_box: Isometry3::translation(cx + edge + thick, cy, 0.0),
+                half: Vector3::new(thick, span, height),
+            });
+        }
+        if camera.y < cy + edge {
+            seen.primitives.push(Primitive::Cuboid {
+                world_from_box: Isometry3::translation(cx, cy + edge + thick, 0.0),
+                half: Vector3::new(span, thick, height),
+            });
+        }
+        seen
+    }
+}
+
 /// A table with objects on it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -246,6 +305,26 @@ impl Scene {
         let mut s = Self::table_only();
         s.primitives.extend(shape.primitives(yaw));
         s
+    }
+
+    /// This scene with its table top (at z = 0) cut to `room`'s: a 0.6 m
+    /// square table in a room's corner ([`Room::seen_from`] adds the room).
+    pub fn on_room_table(mut self, room: &Room) -> Self {
+        for p in &mut self.primitives {
+            if let Primitive::Table {
+                center,
+                half_x,
+                half_y,
+            } = p
+            {
+                if center.z == 0.0 {
+                    *center = Point3::new(room.table_center[0], room.table_center[1], 0.0);
+                    *half_x = room.table_half;
+                    *half_y = room.table_half;
+                }
+            }
+        }
+        self
     }
 
     /// `shape` standing at `(x, y)` on a 1.6 × 1.2 m table whose top is the
@@ -644,6 +723,44 @@ fn cast_revolved(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_room_shows_its_floor_and_the_walls_a_camera_stands_in_front_of() {
+        let room = Room::default();
+        let scene = Scene::tabletop_at(
+            &Shape::Box {
+                x: 0.03,
+                y: 0.03,
+                z: 0.03,
+            },
+            [0.4, 0.0],
+            0.0,
+        )
+        .on_room_table(&room);
+        let Some(Primitive::Table { half_x, .. }) = scene.primitives.first() else {
+            panic!("the table comes first");
+        };
+        assert_eq!(*half_x, 0.3);
+        // In front of both walls: past the table's +x edge (0.7 m) the
+        // camera sees the wall at 0.76 m, past its edge on the floor 0.75 m
+        // down; the objects' scene itself is unchanged.
+        let camera = Point3::new(0.0, -0.3, 0.5);
+        let seen = room.seen_from(&scene, &camera);
+        assert_eq!(seen.primitives.len(), scene.primitives.len() + 3);
+        let t = seen.cast(&camera, &Vector3::x()).expect("the wall");
+        assert!((t - 0.76).abs() < 1e-9, "{t}");
+        let down = Vector3::new(0.0, -0.3, -1.0).normalize();
+        let t = seen.cast(&camera, &down).expect("the floor");
+        assert!(((camera + down * t).z + 0.75).abs() < 1e-9);
+        assert_eq!(
+            scene.cast(&camera, &down),
+            None,
+            "no floor without the room"
+        );
+        // Past the +x wall's place: only the +y wall and the floor.
+        let behind = room.seen_from(&scene, &Point3::new(1.0, -0.3, 0.5));
+        assert_eq!(behind.primitives.len(), scene.primitives.len() + 2);
+    }
 
     #[test]
     fn ray_hits_cylinder_side_at_its_radius() {
