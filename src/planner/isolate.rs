@@ -196,7 +196,6 @@ fn to_point(p: &[f32; 3]) -> Point3<f64> {
     Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)
 }
 
-/// Runs stage A on `cloud`.
 /// The axis level planes keep to, tried first for the table, in the cloud
 /// frame: ±the world's up (`isolate.world_up`) within
 /// `isolate.max_table_tilt_rad`, where the world frame is the caller's.
@@ -223,7 +222,7 @@ pub fn table_axis(
     })
 }
 
-/// Stage A. `level`: the planes tried first for the table
+/// Runs stage A on `cloud`. `level`: the planes tried first for the table
 /// ([`table_axis`]); where none of them has an object standing on it, any
 /// plane is, as with `None`.
 pub fn isolate(
