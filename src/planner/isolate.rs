@@ -222,6 +222,38 @@ pub fn table_axis(
     })
 }
 
+/// The cone about the optical axis whose points tell what the view's
+/// middle is [rad]: 10°, a third of a Kinect's half-width.
+const VIEW_MIDDLE_RAD: f64 = 0.17;
+
+/// Whether what the view's middle sees (the sample's points within
+/// [`VIEW_MIDDLE_RAD`] of the optical axis, at least 10 of them) lies, by
+/// the median, higher over `plane` than any object stands
+/// (`isolate.max_object_height_m`).
+fn under_the_view(
+    sample: &[Point3<f64>],
+    plane: &Plane,
+    origin: &Point3<f64>,
+    axis: &Unit<Vector3<f64>>,
+    cfg: &IsolateConfig,
+) -> bool {
+    let cos = VIEW_MIDDLE_RAD.cos();
+    let mut heights: Vec<f64> = sample
+        .iter()
+        .filter(|p| {
+            let d = *p - origin;
+            d.dot(axis) >= cos * d.norm()
+        })
+        .map(|p| plane.distance(p))
+        .collect();
+    if heights.len() < 10 {
+        return false;
+    }
+    let mid = heights.len() / 2;
+    let (_, median, _) = heights.select_nth_unstable_by(mid, f64::total_cmp);
+    *median > cfg.max_object_height_m
+}
+
 /// Runs stage A on `cloud`. `level`: the planes tried first for the table
 /// ([`table_axis`]); where none of them has an object standing on it, any
 /// plane is, as with `None`.
@@ -301,6 +333,13 @@ pub fn isolate(
         } else {
             &[None]
         };
+        // The pool without a plane's points, for the next plane.
+        let rest_of = |pool: &[u32], plane: &Plane| -> Vec<u32> {
+            pool.iter()
+                .filter(|i| plane.distance(&at(i)).abs() > cfg.ransac_threshold_m)
+                .copied()
+                .collect()
+        };
         for &level in passes {
             let mut rng = SplitMix64::new(cfg.ransac_seed);
             // Points not yet explained by a rejected plane; the first try uses all.
@@ -327,6 +366,19 @@ pub fn isolate(
                     break;
                 };
                 let plane = plane.facing(&origin);
+                // Level planes are the table only where the view's middle
+                // is on or over them: a floor 0.75 m under a 0.6 m table
+                // with more points than the table, and strips of the walls'
+                // feet "standing" on it, was taken for the table
+                // (`sim-bench --room`). The camera looks at what it grasps.
+                if level.is_some() && under_the_view(&sample, &plane, &origin, &axis, cfg) {
+                    let rest = rest_of(pool, &plane);
+                    if rest.len() < cfg.min_table_points as usize {
+                        break;
+                    }
+                    remaining = Some(rest);
+                    continue;
+                }
                 let margin = match cfg.table_margin_m {
                     Some(m) => TableMargin::fixed(m),
                     None => {
@@ -408,11 +460,7 @@ pub fn isolate(
                     isolated.table_margin_m = margin.least();
                     return Ok(isolated);
                 }
-                let rest: Vec<u32> = pool
-                    .iter()
-                    .filter(|i| plane.distance(&at(i)).abs() > cfg.ransac_threshold_m)
-                    .copied()
-                    .collect();
+                let rest = rest_of(pool, &plane);
                 if rest.len() < cfg.min_table_points as usize {
                     break;
                 }
@@ -898,6 +946,48 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
 mod tests {
     use super::*;
     use crate::planner::geom::SplitMix64;
+
+    #[test]
+    fn a_floor_under_what_the_view_looks_at_is_not_its_table() {
+        // A camera 0.5 m over a table at z = 0, looking 45° down along +x;
+        // the floor 0.75 m under the table, seen past its edge.
+        let origin = Point3::new(0.0, 0.0, 0.5);
+        let axis = Unit::new_normalize(Vector3::new(1.0, 0.0, -1.0));
+        let mut rng = SplitMix64::new(3);
+        let mut sample: Vec<Point3<f64>> = (0..400)
+            .map(|_| Point3::new(0.3 + 0.4 * rng.unit(), 0.4 * rng.unit() - 0.2, 0.0))
+            .collect();
+        sample.extend(
+            (0..1600).map(|_| Point3::new(1.5 + 2.0 * rng.unit(), 2.0 * rng.unit() - 1.0, -0.75)),
+        );
+        let cfg = IsolateConfig::default();
+        let through = |z: f64| {
+            Plane::through(
+                &Point3::new(0.0, 0.0, z),
+                &Point3::new(1.0, 0.0, z),
+                &Point3::new(0.0, 1.0, z),
+            )
+            .unwrap()
+            .facing(&origin)
+        };
+        assert!(under_the_view(
+            &sample,
+            &through(-0.75),
+            &origin,
+            &axis,
+            &cfg
+        ));
+        assert!(!under_the_view(
+            &sample,
+            &through(0.0),
+            &origin,
+            &axis,
+            &cfg
+        ));
+        // A view whose middle sees the floor itself keeps it.
+        let far: Vec<Point3<f64>> = sample.iter().filter(|p| p.z < -0.5).copied().collect();
+        assert!(!under_the_view(&far, &through(-0.75), &origin, &axis, &cfg));
+    }
 
     #[test]
     fn the_table_is_kept_level_only_in_a_frame_of_the_callers() {
