@@ -228,7 +228,7 @@ impl Shape {
 /// `wall_gap` past its +x and +y edges. Only seen: the walls and the
 /// floor are added for the camera ([`Room::seen_from`]), and the judge and
 /// the rigid-body check grasp the object on its table as before (the
-/// family benchmark's objects stand 16 cm or more from a wall).
+/// family benchmark places objects' centres 16 cm or more from a wall).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Room {
     pub table_center: [f64; 2],
