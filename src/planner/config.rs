@@ -209,7 +209,8 @@ pub struct IsolateConfig {
     /// plane of all may be a wall: in a room's corner behind a 0.6 m table
     /// (`sim-bench --room`), seen from 25–40° above, it was, and the
     /// "objects standing on it" were strips of the floor and the table's
-    /// edge (the family benchmark 97 → 73 %). A cloud planned in its own
+    /// edge (seed 119 at rest, the judge: 779 with no room, 770 in it, 780 with
+    /// this key). A cloud planned in its own
     /// frame (no pose given: the world is the file's frame) has no known
     /// up, and any plane may be the table there. π/2 accepts any plane
     /// always (the paper).
