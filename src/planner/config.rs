@@ -207,7 +207,7 @@ pub struct IsolateConfig {
     /// The table is the biggest plane whose normal lies within this of
     /// ±`world_up` [rad], where the world frame is the caller's. The biggest
     /// plane of all may be a wall: in a room's corner behind a 0.6 m table
-    /// (`sim-bench --room`), seen from 25–40° above, it was, and the
+    /// (`sim-bench --room`), seen from 25–35° above (the test's views), it was, and the
     /// "objects standing on it" were strips of the floor and the table's
     /// edge (seed 119 at rest, the judge: 779 with no room, 770 in it, 780 with
     /// this key). A cloud planned in its own
