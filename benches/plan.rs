@@ -1,5 +1,6 @@
 //! Planner benchmarks: `plan()` as a whole and each stage, on real clouds
-//! (the PCL mug, OSD learn0) and a synthetic VGA scene. Fixed, seeded inputs;
+//! (the PCL mug, OSD learn0) and synthetic VGA scenes (a bottle on a table;
+//! a block on a table in a room's corner, walls and floor in view). Fixed, seeded inputs;
 //! single-threaded. Run: `cargo bench --bench plan`.
 
 use divan::{black_box, Bencher};
@@ -19,7 +20,7 @@ fn main() {
     divan::main();
 }
 
-const INPUTS: &[&str] = &["mug", "learn0", "synthetic_bottle"];
+const INPUTS: &[&str] = &["mug", "learn0", "synthetic_bottle", "room_corner"];
 
 /// The input cloud and its `world_from_sensor`. Real clouds fall back to the
 /// synthetic scene when the shared data is absent ([`common::data_file`] says
@@ -30,6 +31,12 @@ fn input(name: &str) -> (PointCloud, Isometry3<f64>) {
         "learn0" => Some("clouds/learn0.pcd"),
         _ => None,
     };
+    if name == "room_corner" {
+        // 25° above the table, looking past the block along a wall: 110 000
+        // points over the table (`isolate.wall_points`).
+        let v = common::block_in_a_rooms_corner(25.0, 150.0);
+        return (v.cloud, v.world_from_sensor);
+    }
     if let Some(path) = file.and_then(common::data_file) {
         let cloud = read_cloud(&path)
             .unwrap_or_else(|e| panic!("bench input {name:?}: {}: {e}", path.display()));

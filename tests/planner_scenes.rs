@@ -3,6 +3,8 @@
 //! behaviour is checked with `PlannerConfig::paper()`; the approach search
 //! and the other extensions with the defaults.
 
+mod common;
+
 use graspd::planner::next_view::{Rule, Trigger};
 use graspd::planner::{plan, Grasp, NextView, Outcome, Plan, PlannerConfig, Pose};
 use graspd::sim::{tabletop_view, Camera, Shape, View};
@@ -358,35 +360,6 @@ fn degenerate_clouds_never_panic() {
     }
 }
 
-/// A block on the 0.6 m table of `sim-bench --room`, seen from 0.75 m at
-/// `elevation_deg` and `azimuth_deg` (from the block, about z, from +x).
-fn block_in_a_rooms_corner(elevation_deg: f64, azimuth_deg: f64) -> View {
-    use graspd::sim::{families::camera_pose, Room, Scene};
-    let room = Room::default();
-    let block = Shape::Box {
-        x: 0.03,
-        y: 0.05,
-        z: 0.04,
-    };
-    let scene = Scene::tabletop_at(&block, [0.45, 0.1], 0.3).on_room_table(&room);
-    let target = nalgebra::Point3::new(0.45, 0.1, 0.02);
-    let world_from_sensor = camera_pose(
-        &target,
-        0.75,
-        elevation_deg.to_radians(),
-        azimuth_deg.to_radians(),
-    );
-    let seen = room.seen_from(
-        &scene,
-        &nalgebra::Point3::from(world_from_sensor.translation.vector),
-    );
-    View {
-        cloud: Camera::kinect().render(&seen, &world_from_sensor),
-        scene,
-        world_from_sensor,
-    }
-}
-
 #[test]
 fn in_a_rooms_corner_the_table_is_the_level_plane_and_the_block_on_it_is_grasped() {
     // From 150° the camera looks past the block along the wall at +y, which
@@ -395,7 +368,7 @@ fn in_a_rooms_corner_the_table_is_the_level_plane_and_the_block_on_it_is_grasped
     let mut wall_taken = 0;
     for (elevation_deg, azimuth_deg) in [(25.0, 150.0), (30.0, 150.0), (35.0, 150.0), (30.0, 225.0)]
     {
-        let v = block_in_a_rooms_corner(elevation_deg, azimuth_deg);
+        let v = common::block_in_a_rooms_corner(elevation_deg, azimuth_deg);
         let on_block = |p: &Plan| match &p.outcome {
             Outcome::Grasp { grasp, .. } => {
                 let at = grasp.world_from_tcp().translation.vector;
@@ -420,6 +393,42 @@ fn in_a_rooms_corner_the_table_is_the_level_plane_and_the_block_on_it_is_grasped
         wall_taken >= 3,
         "{wall_taken} views took a wall for the table"
     );
+}
+
+#[test]
+fn in_a_rooms_corner_the_walls_are_set_aside_unvoxelised_and_the_grasp_is_the_same() {
+    // `isolate.wall_points`: the walls' 50 000–130 000 points over the
+    // table are binned on their planes rather than voxelised and clustered.
+    let mut voxelise_all = PlannerConfig::default();
+    voxelise_all.isolate.wall_points = 0;
+    for (elevation_deg, azimuth_deg) in [(25.0, 150.0), (45.0, 200.0), (30.0, 225.0), (60.0, 120.0)]
+    {
+        let v = common::block_in_a_rooms_corner(elevation_deg, azimuth_deg);
+        let walls = plan(&v.cloud, &v.world_from_sensor, &PlannerConfig::default());
+        let all = plan(&v.cloud, &v.world_from_sensor, &voxelise_all);
+        let at = |p: &Plan| match &p.outcome {
+            Outcome::Grasp { grasp, .. } => grasp.world_from_tcp(),
+            _ => panic!("{elevation_deg}°, {azimuth_deg}°: {}", p.reason),
+        };
+        let (a, b) = (at(&walls), at(&all));
+        assert!(
+            (a.translation.vector - b.translation.vector).norm() < 1e-9
+                && a.rotation.angle_to(&b.rotation) < 1e-9,
+            "{elevation_deg}°, {azimuth_deg}°: {} against {}",
+            walls.reason,
+            all.reason
+        );
+        let (d, e) = (&walls.diagnostics, &all.diagnostics);
+        assert_eq!(d.points_above_table, e.points_above_table);
+        assert_eq!(d.points_object, e.points_object);
+        assert!(
+            d.points_above_table > 40_000 && d.voxels * 20 < e.voxels,
+            "{elevation_deg}°, {azimuth_deg}°: {} points over the table, {} voxels against {}",
+            d.points_above_table,
+            d.voxels,
+            e.voxels
+        );
+    }
 }
 
 #[test]

@@ -38,6 +38,7 @@ impl PlannerConfig {
         c.isolate.hidden_support = false;
         c.isolate.merge_overhangs = false;
         c.isolate.max_table_tilt_rad = std::f64::consts::FRAC_PI_2;
+        c.isolate.wall_points = 0;
         c.sensor.min_range_m = 0.5;
         c.search.short_runs = false;
         c.search.overhang_ends = false;
@@ -215,6 +216,16 @@ pub struct IsolateConfig {
     /// up, and any plane may be the table there. π/2 accepts any plane
     /// always (the paper).
     pub max_table_tilt_rad: f64,
+    /// Points over the table from which wide planes are taken out before
+    /// the voxel grid. A wall or a cupboard's side past the table puts
+    /// 100 000 points over it (`sim-bench --room`; an object: 1 000–5 000),
+    /// and voxelising and clustering them, only to refuse the cluster as
+    /// too big, took 10 of a plan's 13–19 ms. A plane's patch connected in
+    /// cells of `cluster_tolerance_m` / 2 and wider than √3 ×
+    /// `max_object_extent_m` cannot be part of an object-sized cluster; its
+    /// points stay obstacles, one per cell. 0: never (the paper voxelises
+    /// everything).
+    pub wall_points: u32,
 }
 
 impl Default for IsolateConfig {
@@ -243,6 +254,7 @@ impl Default for IsolateConfig {
             merge_overhangs: true,
             world_up: [0.0, 0.0, 1.0],
             max_table_tilt_rad: 0.5,
+            wall_points: 20_000,
         }
     }
 }

@@ -23,7 +23,9 @@ use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use rustc_hash::FxHashMap;
 
 use super::config::{CloudMode, IsolateConfig, PlannerConfig, TargetSelect};
-use super::geom::{floor_i64, principal, ransac_plane, Plane, PlaneAxis, SplitMix64};
+use super::geom::{
+    any_orthogonal, floor_i64, principal, ransac_plane, Plane, PlaneAxis, SplitMix64,
+};
 use crate::cloud::{is_finite, PointCloud};
 
 /// Coordinates beyond this are treated as invalid [m] (keeps voxel keys exact).
@@ -388,6 +390,28 @@ pub fn isolate(
                 // No point farther than reach + extent can belong to a reachable
                 // object: leave the background out of voxels and clusters.
                 let far2 = (cfg.max_object_distance_m + cfg.max_object_extent_m).powi(2);
+                let over = |p: &Point3<f64>, d: f64| {
+                    if d <= margin.least() || d > cfg.max_object_height_m {
+                        return false;
+                    }
+                    let r2 = (p - origin).norm_squared();
+                    r2 <= far2 && d > margin.at(r2.sqrt())
+                };
+                // Walls past the table, found on the sample: their points
+                // are binned apart as the cloud is classified.
+                let sample_over: Vec<Point3<f64>> = sample
+                    .iter()
+                    .filter(|p| over(p, plane.distance(p)))
+                    .copied()
+                    .collect();
+                let mut walls = if sample_over.len() * valid.len()
+                    >= cfg.wall_points as usize * sample.len()
+                    && cfg.wall_points > 0
+                {
+                    Walls::find(&sample_over, &plane, &origin, far2.sqrt(), cfg, &mut rng)
+                } else {
+                    Walls::default()
+                };
                 let mut inliers = 0;
                 let mut above: Vec<Point3<f64>> = Vec::new();
                 for i in &valid {
@@ -396,17 +420,15 @@ pub fn isolate(
                     if d.abs() <= cfg.ransac_threshold_m {
                         inliers += 1;
                     }
-                    if d <= margin.least() || d > cfg.max_object_height_m {
-                        continue;
-                    }
-                    let r2 = (p - origin).norm_squared();
-                    if r2 <= far2 && d > margin.at(r2.sqrt()) {
+                    if over(&p, d) && !walls.bin(&p, above.len()) {
                         above.push(p);
                     }
                 }
                 if inliers < cfg.min_table_points as usize {
                     break;
                 }
+                counts.above_table = above.len() + walls.binned.len();
+                let wall_points = walls.settle(&mut above, cfg);
                 let voxels = voxel_grid(&above, cfg.voxel_size_m);
                 let mut clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
                 if cfg.merge_overhangs {
@@ -445,7 +467,6 @@ pub fn isolate(
                 let ordered = select(&candidates, &voxels, &origin, &axis, config);
                 if let Some((target, others)) = ordered.split_first() {
                     counts.table_inliers = inliers;
-                    counts.above_table = above.len();
                     counts.voxels = voxels.len();
                     counts.clusters = clusters.len();
                     let mut isolated = finish(
@@ -458,6 +479,7 @@ pub fn isolate(
                         cfg.voxel_size_m,
                     );
                     isolated.table_margin_m = margin.least();
+                    isolated.obstacles.extend(wall_points);
                     return Ok(isolated);
                 }
                 let rest = rest_of(pool, &plane);
@@ -534,6 +556,231 @@ pub fn isolate(
             ),
             counts,
         }),
+    }
+}
+
+/// Wide planes among the points over the table — walls, a cupboard's side
+/// past it — taken out before the voxel grid, where the points over the
+/// table are estimated (on the RANSAC sample) at `isolate.wall_points` or
+/// more.
+///
+/// Up to three planes are found by RANSAC on the sample's points over the
+/// table, each holding a quarter of them or more and spanning, in the
+/// sample, more than half of `max_object_extent_m`. As the cloud is
+/// classified, the points within the RANSAC threshold of one are binned in
+/// cells of `cluster_tolerance_m` / 2 on it; then a 4-connected patch of
+/// cells wider than `max_object_extent_m` is a wall — no object-sized
+/// cluster holds it — and its points become obstacles, one point (the
+/// cell's centre) per cell. Smaller patches (an object's face in a wall's
+/// plane, a box's side) stay, and where no patch is wide the points over
+/// the table are left as they were, in their order.
+#[derive(Default)]
+struct Walls {
+    planes: Vec<WallPlane>,
+    /// The binned points, set apart: each with how many points over the
+    /// table were kept before it, its plane and its cell.
+    binned: Vec<(Point3<f64>, u32, u8, u32)>,
+    /// Cell side [m].
+    cell: f64,
+    /// Cells a metre, 1 / `cell`.
+    per_m: f64,
+    /// Distance from a plane within which a point is binned on it [m].
+    band: f64,
+}
+
+/// One plane's cells: a square of side 2 × reach, centred where the sensor
+/// is over the plane, so that every point in reach falls in it.
+struct WallPlane {
+    plane: Plane,
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    /// The square's corner in (u, v) [m].
+    corner: [f64; 2],
+    side: usize,
+    /// 0 empty, 1 holds points, 2 seen by the flood fill, 3 a wall's.
+    cells: Vec<u8>,
+    /// The occupied cells' bounds, (s, t) from and to.
+    lo: [usize; 2],
+    hi: [usize; 2],
+}
+
+/// Most cells a plane's square may have (a byte each).
+const MAX_WALL_CELLS: usize = 1 << 20;
+
+impl Walls {
+    fn find(
+        sample_over: &[Point3<f64>],
+        table: &Plane,
+        origin: &Point3<f64>,
+        reach: f64,
+        cfg: &IsolateConfig,
+        rng: &mut SplitMix64,
+    ) -> Self {
+        const MAX_WALLS: usize = 3;
+        let cell = cfg.cluster_tolerance_m / 2.0;
+        let side = (2.0 * reach / cell).ceil() as usize + 1;
+        let mut walls = Self {
+            cell,
+            per_m: 1.0 / cell,
+            band: cfg.ransac_threshold_m,
+            ..Self::default()
+        };
+        if side.saturating_mul(side) > MAX_WALL_CELLS {
+            return walls;
+        }
+        let mut rest = sample_over.to_vec();
+        let least = sample_over.len().div_ceil(4).max(3);
+        for _ in 0..MAX_WALLS {
+            if rest.len() < least {
+                break;
+            }
+            let Some((plane, on)) = ransac_plane(
+                &rest,
+                cfg.ransac_threshold_m,
+                cfg.ransac_iterations,
+                usize::MAX,
+                None,
+                rng,
+            ) else {
+                break;
+            };
+            if on < least {
+                break;
+            }
+            // Along the table and up, for a wall.
+            let u = table
+                .normal
+                .cross(&plane.normal)
+                .try_normalize(1e-6)
+                .unwrap_or_else(|| any_orthogonal(&plane.normal));
+            let v = plane.normal.cross(&u);
+            let on_plane = |p: &&Point3<f64>| plane.distance(p).abs() <= cfg.ransac_threshold_m;
+            let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+            for p in rest.iter().filter(on_plane) {
+                let st = [u.dot(&p.coords), v.dot(&p.coords)];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(st[k]);
+                    hi[k] = hi[k].max(st[k]);
+                }
+            }
+            rest.retain(|p| !on_plane(&p));
+            // A box's face, seen whole in the sample: no wall on it.
+            if (hi[0] - lo[0]).max(hi[1] - lo[1]) < cfg.max_object_extent_m / 2.0 {
+                continue;
+            }
+            let centre = [u.dot(&origin.coords), v.dot(&origin.coords)];
+            walls.planes.push(WallPlane {
+                plane,
+                u,
+                v,
+                corner: [centre[0] - reach, centre[1] - reach],
+                side,
+                cells: vec![0; side * side],
+                lo: [side; 2],
+                hi: [0; 2],
+            });
+        }
+        walls
+    }
+
+    /// Sets `p` apart when it lies on one of the planes (and says so);
+    /// `kept` points over the table were kept before it.
+    #[inline]
+    fn bin(&mut self, p: &Point3<f64>, kept: usize) -> bool {
+        !self.planes.is_empty() && self.bin_on_planes(p, kept)
+    }
+
+    fn bin_on_planes(&mut self, p: &Point3<f64>, kept: usize) -> bool {
+        for (k, w) in self.planes.iter_mut().enumerate() {
+            if w.plane.distance(p).abs() > self.band {
+                continue;
+            }
+            let s = (((w.u.dot(&p.coords) - w.corner[0]) * self.per_m) as usize).min(w.side - 1);
+            let t = (((w.v.dot(&p.coords) - w.corner[1]) * self.per_m) as usize).min(w.side - 1);
+            w.lo = [w.lo[0].min(s), w.lo[1].min(t)];
+            w.hi = [w.hi[0].max(s), w.hi[1].max(t)];
+            let c = s + w.side * t;
+            w.cells[c] = 1;
+            self.binned.push((*p, kept as u32, k as u8, c as u32));
+            return true;
+        }
+        false
+    }
+
+    /// Marks the wide patches, puts the other binned points back into
+    /// `above` where they were, and returns the walls' cells as obstacle
+    /// points.
+    fn settle(&mut self, above: &mut Vec<Point3<f64>>, cfg: &IsolateConfig) -> Vec<Point3<f64>> {
+        let mut obstacles = Vec::new();
+        let mut stack = Vec::new();
+        let mut patch = Vec::new();
+        // The points of a patch's end cells may lie at their inner edges.
+        let wide =
+            |lo: usize, hi: usize| hi.saturating_sub(lo).saturating_sub(1) as f64 * self.cell;
+        for w in &mut self.planes {
+            if wide(w.lo[0], w.hi[0]).max(wide(w.lo[1], w.hi[1])) <= cfg.max_object_extent_m {
+                continue;
+            }
+            let n = w.side;
+            for t0 in w.lo[1]..=w.hi[1] {
+                for start in t0 * n + w.lo[0]..=t0 * n + w.hi[0] {
+                    if w.cells[start] != 1 {
+                        continue;
+                    }
+                    w.cells[start] = 2;
+                    stack.push(start);
+                    patch.clear();
+                    let (mut lo, mut hi) = ([n; 2], [0; 2]);
+                    while let Some(c) = stack.pop() {
+                        patch.push(c);
+                        let (s, t) = (c % n, c / n);
+                        lo = [lo[0].min(s), lo[1].min(t)];
+                        hi = [hi[0].max(s), hi[1].max(t)];
+                        let next = [
+                            (s > 0).then(|| c - 1),
+                            (s + 1 < n).then(|| c + 1),
+                            (t > 0).then(|| c - n),
+                            (t + 1 < n).then(|| c + n),
+                        ];
+                        for m in next.into_iter().flatten() {
+                            if w.cells[m] == 1 {
+                                w.cells[m] = 2;
+                                stack.push(m);
+                            }
+                        }
+                    }
+                    if wide(lo[0], hi[0]).max(wide(lo[1], hi[1])) <= cfg.max_object_extent_m {
+                        continue;
+                    }
+                    for &c in &patch {
+                        w.cells[c] = 3;
+                        let (s, t) = ((c % n) as f64 + 0.5, (c / n) as f64 + 0.5);
+                        let (a, b) = (w.corner[0] + s * self.cell, w.corner[1] + t * self.cell);
+                        // The cell's centre, on the plane.
+                        let q = w.u * a + w.v * b + w.plane.normal.into_inner() * w.plane.offset;
+                        obstacles.push(Point3::from(q));
+                    }
+                }
+            }
+        }
+        let back: Vec<(Point3<f64>, usize)> = self
+            .binned
+            .iter()
+            .filter(|(_, _, k, c)| self.planes[*k as usize].cells[*c as usize] != 3)
+            .map(|(p, kept, _, _)| (*p, *kept as usize))
+            .collect();
+        if !back.is_empty() {
+            let mut all = Vec::with_capacity(above.len() + back.len());
+            let mut j = 0;
+            for (p, kept) in back {
+                all.extend_from_slice(&above[j..kept]);
+                j = kept;
+                all.push(p);
+            }
+            all.extend_from_slice(&above[j..]);
+            *above = all;
+        }
+        obstacles
     }
 }
 
@@ -946,6 +1193,107 @@ pub fn euclidean_clusters(points: &[(Point3<f64>, u64)], tolerance: f64) -> Vec<
 mod tests {
     use super::*;
     use crate::planner::geom::SplitMix64;
+
+    /// A table (z = 0) seen from 0.55 m over its near edge, a wall along
+    /// y = 0.62 from x = −0.45 to 0.05, a 4 cm cube at (0, 0.3) and a 6 cm
+    /// box 15 cm past the wall's end with its back face in the wall's plane.
+    fn table_by_a_wall() -> PointCloud {
+        let mut pts: Vec<[f32; 3]> = Vec::new();
+        let grid = |a: (f64, f64), b: (f64, f64), step: f64| {
+            let (na, nb) = (((a.1 - a.0) / step) as usize, ((b.1 - b.0) / step) as usize);
+            (0..=na).flat_map(move |i| {
+                (0..=nb).map(move |j| (a.0 + i as f64 * step, b.0 + j as f64 * step))
+            })
+        };
+        let mut add = |p: [f64; 3]| pts.push(p.map(|c| c as f32));
+        for (x, y) in grid((-0.4, 0.4), (0.0, 0.6), 0.003) {
+            add([x, y, 0.0]);
+        }
+        for (x, z) in grid((-0.45, 0.05), (0.003, 0.45), 0.003) {
+            add([x, 0.62, z]);
+        }
+        for (lo, hi) in [
+            ([-0.02, 0.28, 0.0], [0.02, 0.32, 0.04]),
+            ([0.2, 0.56, 0.0], [0.26, 0.62, 0.06]),
+        ] {
+            for (a, b) in grid((lo[0], hi[0]), (lo[1], hi[1]), 0.002) {
+                add([a, b, hi[2]]);
+            }
+            for (a, c) in grid((lo[0], hi[0]), (0.002, hi[2]), 0.002) {
+                add([a, lo[1], c]);
+                add([a, hi[1], c]);
+            }
+            for (b, c) in grid((lo[1], hi[1]), (0.002, hi[2]), 0.002) {
+                add([lo[0], b, c]);
+                add([hi[0], b, c]);
+            }
+        }
+        let mut cloud = PointCloud::unorganized(pts);
+        cloud.cloud_from_sensor = Isometry3::face_towards(
+            &Point3::new(0.0, -0.35, 0.55),
+            &Point3::new(0.0, 0.3, 0.0),
+            &Vector3::z(),
+        );
+        cloud
+    }
+
+    #[test]
+    fn a_wall_past_the_table_is_set_aside_before_the_voxel_grid_and_stays_an_obstacle() {
+        let cloud = table_by_a_wall();
+        let walls = isolate(&cloud, &PlannerConfig::default(), None).unwrap();
+        let mut all = PlannerConfig::default();
+        all.isolate.wall_points = 0;
+        let voxelised = isolate(&cloud, &all, None).unwrap();
+        // The same objects: the cube, then the box whose face lies in the
+        // wall's plane (a patch 6 cm wide stays).
+        let sorted = |v: &[Point3<f64>]| {
+            let mut v: Vec<[f64; 3]> = v.iter().map(|p| [p.x, p.y, p.z]).collect();
+            v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            v
+        };
+        let same = |a: &[Point3<f64>], b: &[Point3<f64>]| {
+            assert!(
+                sorted(a) == sorted(b),
+                "{} points against {}",
+                a.len(),
+                b.len()
+            )
+        };
+        same(&walls.object, &voxelised.object);
+        assert_eq!(walls.others.len(), 1);
+        assert_eq!(voxelised.others.len(), 1);
+        same(&walls.others[0], &voxelised.others[0]);
+        assert!(walls
+            .object
+            .iter()
+            .all(|p| p.x.abs() < 0.03 && (p.y - 0.3).abs() < 0.03));
+        // The wall's 25 000 points were never voxelised.
+        assert!(
+            walls.counts.voxels * 5 < voxelised.counts.voxels,
+            "{} voxels against {}",
+            walls.counts.voxels,
+            voxelised.counts.voxels
+        );
+        assert_eq!(walls.counts.above_table, voxelised.counts.above_table);
+        // It is still there for the hand checks: one point per 7.5 mm cell,
+        // on the wall, over all of it.
+        let on_wall: Vec<&Point3<f64>> = walls
+            .obstacles
+            .iter()
+            .filter(|p| (p.y - 0.62).abs() < 0.005 && p.x < 0.06)
+            .collect();
+        assert!(on_wall.len() > 2500, "{} points on the wall", on_wall.len());
+        let span = |f: fn(&Point3<f64>) -> f64| {
+            let (lo, hi) = on_wall
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+                    (l.min(f(p)), h.max(f(p)))
+                });
+            hi - lo
+        };
+        assert!(span(|p| p.x) > 0.48 && span(|p| p.z) > 0.43);
+        assert!(walls.obstacles.iter().all(|p| p.x < 0.06 || p.x > 0.19));
+    }
 
     #[test]
     fn a_floor_under_what_the_view_looks_at_is_not_its_table() {

@@ -1,4 +1,5 @@
-//! Shared test helpers: where the real data lives; a test PKI.
+//! Shared test helpers: where the real data lives; a test PKI; a scene in
+//! a room's corner.
 #![allow(dead_code)]
 
 pub mod pki;
@@ -42,4 +43,33 @@ pub fn all_clouds() -> Vec<PathBuf> {
         .collect();
     v.sort();
     v
+}
+
+/// A 3 × 5 × 4 cm block on the 0.6 m table of `sim-bench --room`, at
+/// (0.45, 0.1), seen from 0.75 m at `elevation_deg` and `azimuth_deg`
+/// (from the block, about z, from +x): the walls and the floor in view.
+pub fn block_in_a_rooms_corner(elevation_deg: f64, azimuth_deg: f64) -> graspd::sim::View {
+    use graspd::sim::{families::camera_pose, Camera, Room, Scene, Shape};
+    let room = Room::default();
+    let block = Shape::Box {
+        x: 0.03,
+        y: 0.05,
+        z: 0.04,
+    };
+    let scene = Scene::tabletop_at(&block, [0.45, 0.1], 0.3).on_room_table(&room);
+    let world_from_sensor = camera_pose(
+        &nalgebra::Point3::new(0.45, 0.1, 0.02),
+        0.75,
+        elevation_deg.to_radians(),
+        azimuth_deg.to_radians(),
+    );
+    let seen = room.seen_from(
+        &scene,
+        &nalgebra::Point3::from(world_from_sensor.translation.vector),
+    );
+    graspd::sim::View {
+        cloud: Camera::kinect().render(&seen, &world_from_sensor),
+        scene,
+        world_from_sensor,
+    }
 }
