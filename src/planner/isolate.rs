@@ -408,7 +408,7 @@ pub fn isolate(
                     >= cfg.wall_points as usize * sample.len()
                     && cfg.wall_points > 0
                 {
-                    Walls::find(&sample_over, &plane, &origin, far2.sqrt(), cfg, &mut rng)
+                    Walls::find(&sample_over, &plane, &origin, far2.sqrt(), cfg)
                 } else {
                     Walls::default()
                 };
@@ -565,8 +565,9 @@ pub fn isolate(
 /// more.
 ///
 /// Up to three planes are found by RANSAC on the sample's points over the
-/// table, each holding a quarter of them or more and spanning, in the
-/// sample, more than half of `max_object_extent_m`. As the cloud is
+/// table, each holding a quarter of them or more; those within 30° of
+/// upright and spanning, in the sample, more than half of
+/// `max_object_extent_m` are kept. As the cloud is
 /// classified, the points within the RANSAC threshold of one are binned in
 /// cells of `cluster_tolerance_m` / 2 on it; then a 4-connected patch of
 /// cells wider than `max_object_extent_m` is a wall — no object-sized
@@ -604,6 +605,10 @@ struct WallPlane {
     hi: [usize; 2],
 }
 
+/// |cos| of the angle between a wall's normal and the table's, at most:
+/// walls within 30° of upright.
+const UPRIGHT_COS: f64 = 0.5;
+
 /// Most cells a plane's square may have (a byte each).
 const MAX_WALL_CELLS: usize = 1 << 20;
 
@@ -614,9 +619,11 @@ impl Walls {
         origin: &Point3<f64>,
         reach: f64,
         cfg: &IsolateConfig,
-        rng: &mut SplitMix64,
     ) -> Self {
         const MAX_WALLS: usize = 3;
+        // Its own random sequence: the planes tried for the table after
+        // this one are the same with walls looked for as without.
+        let mut rng = SplitMix64::new(cfg.ransac_seed.rotate_left(32));
         let cell = cfg.cluster_tolerance_m / 2.0;
         let side = (2.0 * reach / cell).ceil() as usize + 1;
         let mut walls = Self {
@@ -640,13 +647,17 @@ impl Walls {
                 cfg.ransac_iterations,
                 usize::MAX,
                 None,
-                rng,
+                &mut rng,
             ) else {
                 break;
             };
             if on < least {
                 break;
             }
+            // Walls stand: a plane near level over the table is a shelf, a
+            // tray, a box's top or the far table's noise, and a small
+            // object's points may lie within the band of it.
+            let upright = plane.normal.dot(&table.normal).abs() <= UPRIGHT_COS;
             // Along the table and up, for a wall.
             let u = table
                 .normal
@@ -665,7 +676,7 @@ impl Walls {
             }
             rest.retain(|p| !on_plane(&p));
             // A box's face, seen whole in the sample: no wall on it.
-            if (hi[0] - lo[0]).max(hi[1] - lo[1]) < cfg.max_object_extent_m / 2.0 {
+            if !upright || (hi[0] - lo[0]).max(hi[1] - lo[1]) < cfg.max_object_extent_m / 2.0 {
                 continue;
             }
             let centre = [u.dot(&origin.coords), v.dot(&origin.coords)];
@@ -1293,6 +1304,44 @@ mod tests {
         };
         assert!(span(|p| p.x) > 0.48 && span(|p| p.z) > 0.43);
         assert!(walls.obstacles.iter().all(|p| p.x < 0.06 || p.x > 0.19));
+    }
+
+    #[test]
+    fn a_level_board_over_the_table_is_no_wall() {
+        // A shelf board 0.6 × 0.25 m, 10 cm over the table: 24 000 points
+        // over it, in a plane, but level; a small object's points may lie
+        // within the band of such a plane. Only upright planes are walls.
+        let mut pts: Vec<[f32; 3]> = Vec::new();
+        for i in 0..=266 {
+            for j in 0..=200 {
+                pts.push([-0.4 + i as f32 * 0.003, j as f32 * 0.003, 0.0]);
+            }
+        }
+        for i in 0..=240 {
+            for j in 0..=100 {
+                pts.push([-0.3 + i as f32 * 0.0025, 0.35 + j as f32 * 0.0025, 0.1]);
+            }
+        }
+        // And a 4 cm cube on the table, its top and its side to the sensor.
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (a, b) = (i as f32 * 0.002, j as f32 * 0.002);
+                pts.push([-0.02 + a, 0.13 + b, 0.04]);
+                pts.push([-0.02 + a, 0.13, b]);
+            }
+        }
+        let mut cloud = PointCloud::unorganized(pts);
+        cloud.cloud_from_sensor = Isometry3::face_towards(
+            &Point3::new(0.0, -0.35, 0.55),
+            &Point3::new(0.0, 0.3, 0.0),
+            &Vector3::z(),
+        );
+        let mut all = PlannerConfig::default();
+        all.isolate.wall_points = 0;
+        let counts = |config: &PlannerConfig| isolate(&cloud, config, None).unwrap().counts;
+        let (walls, voxelised) = (counts(&PlannerConfig::default()), counts(&all));
+        assert!(walls.above_table > 20_000, "{walls:?}");
+        assert_eq!(walls, voxelised);
     }
 
     #[test]
