@@ -128,6 +128,7 @@ struct TableMargin {
     by_bin: Vec<f64>,
     overall: f64,
     least: f64,
+    most: f64,
 }
 
 const MARGIN_BIN_M: f64 = 0.1;
@@ -138,6 +139,7 @@ impl TableMargin {
             by_bin: Vec::new(),
             overall: m,
             least: m,
+            most: m,
         }
     }
 
@@ -176,10 +178,12 @@ impl TableMargin {
             })
             .collect();
         let least = by_bin.iter().copied().fold(overall, f64::min);
+        let most = by_bin.iter().copied().fold(overall, f64::max);
         Self {
             by_bin,
             overall,
             least,
+            most,
         }
     }
 
@@ -190,6 +194,11 @@ impl TableMargin {
 
     fn least(&self) -> f64 {
         self.least
+    }
+
+    /// The margin at no range is higher.
+    fn most(&self) -> f64 {
+        self.most
     }
 }
 
@@ -395,7 +404,9 @@ pub fn isolate(
                         return false;
                     }
                     let r2 = (p - origin).norm_squared();
-                    r2 <= far2 && d > margin.at(r2.sqrt())
+                    // Over the highest margin the range's is not read (a
+                    // wall's points, an object's upper part).
+                    r2 <= far2 && (d > margin.most() || d > margin.at(r2.sqrt()))
                 };
                 // Walls past the table, found on the sample: their points
                 // are binned apart as the cloud is classified.
