@@ -438,7 +438,7 @@ pub fn isolate(
                 if inliers < cfg.min_table_points as usize {
                     break;
                 }
-                counts.above_table = above.len() + walls.binned.len();
+                let above_table = above.len() + walls.binned.len();
                 let wall_points = walls.settle(&mut above, cfg);
                 let voxels = voxel_grid(&above, cfg.voxel_size_m);
                 let mut clusters = euclidean_clusters(&voxels, cfg.cluster_tolerance_m);
@@ -478,6 +478,7 @@ pub fn isolate(
                 let ordered = select(&candidates, &voxels, &origin, &axis, config);
                 if let Some((target, others)) = ordered.split_first() {
                     counts.table_inliers = inliers;
+                    counts.above_table = above_table;
                     counts.voxels = voxels.len();
                     counts.clusters = clusters.len();
                     let mut isolated = finish(
@@ -578,14 +579,14 @@ pub fn isolate(
 /// Up to three planes are found by RANSAC on the sample's points over the
 /// table, each holding a quarter of them or more; those within 30° of
 /// upright and spanning, in the sample, more than half of
-/// `max_object_extent_m` are kept. As the cloud is
-/// classified, the points within the RANSAC threshold of one are binned in
-/// cells of `cluster_tolerance_m` / 2 on it; then a 4-connected patch of
-/// cells wider than `max_object_extent_m` is a wall — no object-sized
-/// cluster holds it — and its points become obstacles, one point (the
-/// cell's centre) per cell. Smaller patches (an object's face in a wall's
-/// plane, a box's side) stay, and where no patch is wide the points over
-/// the table are left as they were, in their order.
+/// `max_object_extent_m` are kept. As the cloud is classified, the points
+/// within the RANSAC threshold of one are binned in cells of
+/// `cluster_tolerance_m` / 2 on it; then a 4-connected patch of cells
+/// wider than `max_object_extent_m` is a wall — no object-sized cluster
+/// holds it — and its points become obstacles, one point (the cell's
+/// centre) per cell. Smaller patches (an object's face in a wall's plane,
+/// a box's side) stay, and where no patch is wide the points over the
+/// table are left as they were, in their order.
 #[derive(Default)]
 struct Walls {
     planes: Vec<WallPlane>,
@@ -686,7 +687,8 @@ impl Walls {
                 }
             }
             rest.retain(|p| !on_plane(&p));
-            // A box's face, seen whole in the sample: no wall on it.
+            // Kept where upright and wider in the sample than half an
+            // object: a box's face, seen whole in the sample, is no wall.
             if !upright || (hi[0] - lo[0]).max(hi[1] - lo[1]) < cfg.max_object_extent_m / 2.0 {
                 continue;
             }
