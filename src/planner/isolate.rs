@@ -578,8 +578,8 @@ pub fn isolate(
 ///
 /// Up to three planes are found by RANSAC on the sample's points over the
 /// table, each holding a quarter of them or more; those within 30° of
-/// upright and spanning, in the sample, more than half of
-/// `max_object_extent_m` are kept. As the cloud is classified, the points
+/// upright and spanning, in the sample, more than `max_object_extent_m`
+/// are kept. As the cloud is classified, the points
 /// within the RANSAC threshold of one are binned in cells of
 /// `cluster_tolerance_m` / 2 on it; then a 4-connected patch of cells
 /// wider than `max_object_extent_m` is a wall — no object-sized cluster
@@ -687,9 +687,11 @@ impl Walls {
                 }
             }
             rest.retain(|p| !on_plane(&p));
-            // Kept where upright and wider in the sample than half an
-            // object: a box's face, seen whole in the sample, is no wall.
-            if !upright || (hi[0] - lo[0]).max(hi[1] - lo[1]) < cfg.max_object_extent_m / 2.0 {
+            // Kept where upright and wider in the sample than an object:
+            // a box's face, seen whole in the sample, is no wall (with half
+            // an object, the planes kept on learn0 cost 0.5 ms and held no
+            // wall).
+            if !upright || (hi[0] - lo[0]).max(hi[1] - lo[1]) <= cfg.max_object_extent_m {
                 continue;
             }
             let centre = [u.dot(&origin.coords), v.dot(&origin.coords)];
