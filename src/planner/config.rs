@@ -216,15 +216,15 @@ pub struct IsolateConfig {
     /// up, and any plane may be the table there. π/2 accepts any plane
     /// always (the paper).
     pub max_table_tilt_rad: f64,
-    /// Points over the table from which wide planes are taken out before
-    /// the voxel grid. A wall or a cupboard's side past the table puts
-    /// 100 000 points over it (`sim-bench --room`; an object: 1 000–5 000),
-    /// and voxelising and clustering them, only to refuse the cluster as
-    /// too big, took 10 of a plan's 13–19 ms. A plane's patch connected in
-    /// cells of `cluster_tolerance_m` / 2 and wider than √3 ×
-    /// `max_object_extent_m` cannot be part of an object-sized cluster; its
-    /// points stay obstacles, one per cell. 0: never (the paper voxelises
-    /// everything).
+    /// Points over the table (estimated on the RANSAC sample) from which
+    /// wide planes are taken out before the voxel grid. A wall or a
+    /// cupboard's side past the table puts 50 000–130 000 points over it
+    /// (`sim-bench --room`; an object: 1 000–5 000), and voxelising and
+    /// clustering them, only to refuse the cluster as too big, took 8–12 of
+    /// a plan's 12–19 ms. A plane within 30° of upright whose patch,
+    /// connected in cells of `cluster_tolerance_m` / 2, is wider than
+    /// `max_object_extent_m` is no object's; its points stay obstacles, one
+    /// per cell. 0: never (the paper voxelises everything).
     pub wall_points: u32,
 }
 

@@ -410,19 +410,17 @@ pub fn isolate(
                 };
                 // Walls past the table, found on the sample: their points
                 // are binned apart as the cloud is classified.
-                let sample_over: Vec<Point3<f64>> = sample
-                    .iter()
-                    .filter(|p| over(p, plane.distance(p)))
-                    .copied()
-                    .collect();
-                let mut walls = if sample_over.len() * valid.len()
-                    >= cfg.wall_points as usize * sample.len()
-                    && cfg.wall_points > 0
-                {
-                    Walls::find(&sample_over, &plane, &origin, far2.sqrt(), cfg)
-                } else {
-                    Walls::default()
-                };
+                let mut walls = Walls::default();
+                if cfg.wall_points > 0 {
+                    let sample_over: Vec<Point3<f64>> = sample
+                        .iter()
+                        .filter(|p| over(p, plane.distance(p)))
+                        .copied()
+                        .collect();
+                    if sample_over.len() * valid.len() >= cfg.wall_points as usize * sample.len() {
+                        walls = Walls::find(&sample_over, &plane, &origin, far2.sqrt(), cfg);
+                    }
+                }
                 let mut inliers = 0;
                 let mut above: Vec<Point3<f64>> = Vec::new();
                 for i in &valid {
@@ -595,6 +593,8 @@ struct Walls {
     binned: Vec<(Point3<f64>, u32, u8, u32)>,
     /// Cell side [m].
     cell: f64,
+    /// Cells along a side of every plane's square.
+    side: usize,
     /// Cells a metre, 1 / `cell`.
     per_m: f64,
     /// Distance from a plane within which a point is binned on it [m].
@@ -609,7 +609,6 @@ struct WallPlane {
     v: Vector3<f64>,
     /// The square's corner in (u, v) [m].
     corner: [f64; 2],
-    side: usize,
     /// 0 empty, 1 holds points, 2 seen by the flood fill, 3 a wall's.
     cells: Vec<u8>,
     /// The occupied cells' bounds, (s, t) from and to.
@@ -640,6 +639,7 @@ impl Walls {
         let side = (2.0 * reach / cell).ceil() as usize + 1;
         let mut walls = Self {
             cell,
+            side,
             per_m: 1.0 / cell,
             band: cfg.ransac_threshold_m,
             ..Self::default()
@@ -700,7 +700,6 @@ impl Walls {
                 u,
                 v,
                 corner: [centre[0] - reach, centre[1] - reach],
-                side,
                 cells: vec![0; side * side],
                 lo: [side; 2],
                 hi: [0; 2],
@@ -717,15 +716,16 @@ impl Walls {
     }
 
     fn bin_on_planes(&mut self, p: &Point3<f64>, kept: usize) -> bool {
+        let n = self.side;
         for (k, w) in self.planes.iter_mut().enumerate() {
             if w.plane.distance(p).abs() > self.band {
                 continue;
             }
-            let s = (((w.u.dot(&p.coords) - w.corner[0]) * self.per_m) as usize).min(w.side - 1);
-            let t = (((w.v.dot(&p.coords) - w.corner[1]) * self.per_m) as usize).min(w.side - 1);
+            let s = (((w.u.dot(&p.coords) - w.corner[0]) * self.per_m) as usize).min(n - 1);
+            let t = (((w.v.dot(&p.coords) - w.corner[1]) * self.per_m) as usize).min(n - 1);
             w.lo = [w.lo[0].min(s), w.lo[1].min(t)];
             w.hi = [w.hi[0].max(s), w.hi[1].max(t)];
-            let c = s + w.side * t;
+            let c = s + n * t;
             w.cells[c] = 1;
             self.binned.push((*p, kept as u32, k as u8, c as u32));
             return true;
@@ -747,7 +747,7 @@ impl Walls {
             if wide(w.lo[0], w.hi[0]).max(wide(w.lo[1], w.hi[1])) <= cfg.max_object_extent_m {
                 continue;
             }
-            let n = w.side;
+            let n = self.side;
             for t0 in w.lo[1]..=w.hi[1] {
                 for start in t0 * n + w.lo[0]..=t0 * n + w.hi[0] {
                     if w.cells[start] != 1 {
@@ -1225,12 +1225,6 @@ mod tests {
     /// box 15 cm past the wall's end with its back face in the wall's plane.
     fn table_by_a_wall() -> PointCloud {
         let mut pts: Vec<[f32; 3]> = Vec::new();
-        let grid = |a: (f64, f64), b: (f64, f64), step: f64| {
-            let (na, nb) = (((a.1 - a.0) / step) as usize, ((b.1 - b.0) / step) as usize);
-            (0..=na).flat_map(move |i| {
-                (0..=nb).map(move |j| (a.0 + i as f64 * step, b.0 + j as f64 * step))
-            })
-        };
         let mut add = |p: [f64; 3]| pts.push(p.map(|c| c as f32));
         for (x, y) in grid((-0.4, 0.4), (0.0, 0.6), 0.003) {
             add([x, y, 0.0]);
@@ -1254,7 +1248,21 @@ mod tests {
                 add([hi[0], b, c]);
             }
         }
-        let mut cloud = PointCloud::unorganized(pts);
+        seen_over_the_near_edge(pts)
+    }
+
+    /// The points of a rectangle `a` × `b` every `step`.
+    fn grid(a: (f64, f64), b: (f64, f64), step: f64) -> impl Iterator<Item = (f64, f64)> {
+        let (na, nb) = (((a.1 - a.0) / step) as usize, ((b.1 - b.0) / step) as usize);
+        (0..=na).flat_map(move |i| {
+            (0..=nb).map(move |j| (a.0 + i as f64 * step, b.0 + j as f64 * step))
+        })
+    }
+
+    /// `points` of a table at z = 0 seen from 0.55 m over its near edge,
+    /// looking at (0, 0.3).
+    fn seen_over_the_near_edge(points: Vec<[f32; 3]>) -> PointCloud {
+        let mut cloud = PointCloud::unorganized(points);
         cloud.cloud_from_sensor = Isometry3::face_towards(
             &Point3::new(0.0, -0.35, 0.55),
             &Point3::new(0.0, 0.3, 0.0),
@@ -1327,30 +1335,19 @@ mod tests {
         // over it, in a plane, but level; a small object's points may lie
         // within the band of such a plane. Only upright planes are walls.
         let mut pts: Vec<[f32; 3]> = Vec::new();
-        for i in 0..=266 {
-            for j in 0..=200 {
-                pts.push([-0.4 + i as f32 * 0.003, j as f32 * 0.003, 0.0]);
-            }
+        let mut add = |p: [f64; 3]| pts.push(p.map(|c| c as f32));
+        for (x, y) in grid((-0.4, 0.4), (0.0, 0.6), 0.003) {
+            add([x, y, 0.0]);
         }
-        for i in 0..=240 {
-            for j in 0..=100 {
-                pts.push([-0.3 + i as f32 * 0.0025, 0.35 + j as f32 * 0.0025, 0.1]);
-            }
+        for (x, y) in grid((-0.3, 0.3), (0.35, 0.6), 0.0025) {
+            add([x, y, 0.1]);
         }
         // And a 4 cm cube on the table, its top and its side to the sensor.
-        for i in 0..=20 {
-            for j in 0..=20 {
-                let (a, b) = (i as f32 * 0.002, j as f32 * 0.002);
-                pts.push([-0.02 + a, 0.13 + b, 0.04]);
-                pts.push([-0.02 + a, 0.13, b]);
-            }
+        for (a, b) in grid((-0.02, 0.02), (0.0, 0.04), 0.002) {
+            add([a, 0.13 + b, 0.04]);
+            add([a, 0.13, b]);
         }
-        let mut cloud = PointCloud::unorganized(pts);
-        cloud.cloud_from_sensor = Isometry3::face_towards(
-            &Point3::new(0.0, -0.35, 0.55),
-            &Point3::new(0.0, 0.3, 0.0),
-            &Vector3::z(),
-        );
+        let cloud = seen_over_the_near_edge(pts);
         let mut all = PlannerConfig::default();
         all.isolate.wall_points = 0;
         let counts = |config: &PlannerConfig| isolate(&cloud, config, None).unwrap().counts;
